@@ -1,0 +1,255 @@
+"""Framing of telegrams on the three kinds of link (reference §1), sans-IO.
+
+- USB: no length prefix; one bulk transfer of at most 64 bytes is one telegram.  Replies longer than 64 bytes
+  travel as several 64-byte packets and are reassembled by the expected length from the command table.
+- Bluetooth (and our ``tcp://``): every message is prefixed by a 2-byte little-endian length.
+  :class:`BluetoothDecoder` accepts any split or coalescing of the stream, refuses lengths beyond a maximum
+  with :class:`FramingError` and resynchronises by dropping one byte.
+- nxt-server (nxt-python's socket backend): raw telegrams with no prefix, plus the one-byte link-type query
+  0x98 and close 0x99.  TCP may coalesce several telegrams; :class:`NxtServerSplitter` splits them by the
+  command table's request lengths.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+from .codec import REPLIES, REQUESTS
+from .commands import COMMANDS
+from .constants import (
+    BT_RECEIVE_BUFFER,
+    MAX_TELEGRAM_USB,
+    NXT_SERVER_CLOSE,
+    NXT_SERVER_LINK_QUERY,
+)
+from .status import FramingError
+
+_LEN = struct.Struct("<H")
+
+#: Smallest telegram: type and opcode.
+MIN_TELEGRAM = 2
+#: Largest Bluetooth message a brick accepts: its 128-byte receive buffer; only an extended WRITE (0x83) may be
+#: longer, and it still has a 16-bit length.
+MAX_BT_REQUEST = BT_RECEIVE_BUFFER
+MAX_BT_EXTENDED_WRITE = 0xFFFF
+#: Largest Bluetooth message a client accepts (an extended READ reply is requested + 6 bytes).
+MAX_BT_REPLY = 0xFFFF
+
+
+def bt_frame(telegram: bytes) -> bytes:
+    """Prefix a telegram with its 2-byte little-endian length."""
+    if not MIN_TELEGRAM <= len(telegram) <= 0xFFFF:
+        raise FramingError(f"a Bluetooth message holds 2..65535 bytes, got {len(telegram)}")
+    return _LEN.pack(len(telegram)) + telegram
+
+
+class NeedData:
+    """Sentinel: the decoder needs more bytes (h11 style)."""
+
+    def __repr__(self) -> str:
+        return "NEED_DATA"
+
+
+NEED_DATA = NeedData()
+
+
+class BluetoothDecoder:
+    """Incremental decoder of length-prefixed messages.
+
+    ``receive_data(chunk)`` then call ``next_event()`` until it returns :data:`NEED_DATA`.  A length outside
+    ``[MIN_TELEGRAM, max_length]`` raises :class:`FramingError`; the decoder has then already dropped the first
+    byte, so the next call carries on looking for a valid message (resynchronisation).
+
+    ``requests=True`` applies the brick's limits: 128 bytes, except WRITE (0x83) telegrams, which may be extended.
+    """
+
+    def __init__(self, max_length: int = MAX_BT_REPLY, requests: bool = False):
+        self.max_length = max_length
+        self.requests = requests
+        self._buf = bytearray()
+        self.dropped = 0  #: bytes discarded while resynchronising
+        self.errors = 0  #: framing errors skipped by :meth:`feed`
+
+    @property
+    def buffered(self) -> int:
+        return len(self._buf)
+
+    def receive_data(self, data: bytes) -> None:
+        self._buf += data
+
+    def next_event(self) -> bytes | NeedData:
+        buf = self._buf
+        if len(buf) < 2:
+            return NEED_DATA
+        (length,) = _LEN.unpack_from(buf)
+        limit = self.max_length
+        if self.requests and length > limit:
+            # the opcode decides: only an (extended) WRITE may exceed the receive buffer
+            if len(buf) < 4:
+                return NEED_DATA
+            if buf[3] == 0x83 and buf[2] in (0x01, 0x81):
+                limit = MAX_BT_EXTENDED_WRITE
+        if not MIN_TELEGRAM <= length <= limit:
+            del buf[0]
+            self.dropped += 1
+            raise FramingError(
+                f"Bluetooth length prefix {length} outside {MIN_TELEGRAM}..{limit}; dropped one byte to resynchronise")
+        if len(buf) < 2 + length:
+            return NEED_DATA
+        telegram = bytes(buf[2: 2 + length])
+        del buf[: 2 + length]
+        return telegram
+
+    def feed(self, data: bytes) -> list[bytes]:
+        """Convenience: all complete telegrams in the stream so far, skipping framing errors (counted)."""
+        self.receive_data(data)
+        out: list[bytes] = []
+        while True:
+            try:
+                event = self.next_event()
+            except FramingError:
+                self.errors += 1
+                continue
+            if event is NEED_DATA:
+                return out
+            out.append(event)  # type: ignore[arg-type]
+
+
+# -- USB ---------------------------------------------------------------------------------------------------------
+
+def usb_packets(telegram: bytes, size: int = MAX_TELEGRAM_USB) -> list[bytes]:
+    """Split a reply into bulk packets of at most 64 bytes (a request must fit one)."""
+    if not telegram:
+        raise FramingError("empty telegram")
+    return [telegram[i: i + size] for i in range(0, len(telegram), size)]
+
+
+def check_usb_request(telegram: bytes) -> bytes:
+    if not MIN_TELEGRAM <= len(telegram) <= MAX_TELEGRAM_USB:
+        raise FramingError(f"a USB telegram holds {MIN_TELEGRAM}..{MAX_TELEGRAM_USB} bytes, got {len(telegram)}")
+    return telegram
+
+
+def expected_reply_length(head: bytes) -> int | None:
+    """Total length of a reply from its first bytes, or None when it cannot be known (unknown opcode).
+
+    Used to reassemble replies that span several 64-byte USB packets.
+    """
+    if len(head) < 3:
+        return None
+    cmd = COMMANDS.get((True, head[1])) or COMMANDS.get((False, head[1]))
+    if cmd is None or head[2] != 0:
+        return len(head)
+    layout = REPLIES[cmd]._layout
+    if not layout.fast:
+        return len(head)
+    if layout.tail is None:
+        return layout.fixed_size
+    if layout.tail == "greedy":
+        return len(head)
+    count_off = layout.struct.size - _count_width(layout)
+    if len(head) < layout.struct.size:
+        return None
+    width = _count_width(layout)
+    count = int.from_bytes(head[count_off: count_off + width], "little")
+    return layout.struct.size + count
+
+
+def _count_width(layout) -> int:
+    # the count field is the last fixed field before the tail
+    fmt = layout.struct.format
+    return struct.calcsize("<" + fmt[-1])
+
+
+# -- nxt-server --------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LinkTypeQuery:
+    """0x98: the client asks which link the server reaches the brick by."""
+
+
+@dataclass(frozen=True)
+class CloseRequest:
+    """0x99: the client is about to close the connection."""
+
+
+@dataclass(frozen=True)
+class Garbage:
+    """Bytes that start no telegram (a protocol error); the splitter skipped them."""
+
+    data: bytes
+
+
+def request_length(head: bytes) -> int | None:
+    """Length of the request that starts ``head`` from the table, or None while more bytes are needed.
+
+    Returns -1 when the length is given by the end of the chunk (a WRITE's greedy data, or an unknown opcode).
+    """
+    if len(head) < 2:
+        return None
+    cmd = COMMANDS.get((bool(head[0] & 0x01), head[1]))
+    if cmd is None:
+        return -1
+    layout = REQUESTS[cmd]._layout
+    if not layout.fast or layout.tail == "greedy":
+        return -1
+    if layout.tail is None:
+        return layout.fixed_size
+    if len(head) < layout.struct.size:
+        return None
+    idx = layout.count_index
+    count = REQUESTS[cmd]._layout.struct.unpack_from(bytes(head[: layout.struct.size]))[2 + idx]
+    return layout.struct.size + count
+
+
+class NxtServerSplitter:
+    """Splits the nxt-server byte stream into events: telegrams (bytes), LinkTypeQuery, CloseRequest, Garbage.
+
+    Requests are split by the command table's lengths, so a no-reply command coalesced with the next request by
+    TCP is two telegrams (the original nxt-server would pass both to the brick as one).  Telegrams whose length the
+    table cannot tell (WRITE's data, unknown opcodes) end at the end of the received chunk, as sent by one write.
+    """
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+
+    def feed(self, data: bytes) -> list[object]:
+        buf = self._buf
+        buf += data
+        out: list[object] = []
+        while buf:
+            lead = buf[0]
+            if lead == NXT_SERVER_LINK_QUERY:
+                del buf[0]
+                out.append(LinkTypeQuery())
+                continue
+            if lead == NXT_SERVER_CLOSE:
+                del buf[0]
+                out.append(CloseRequest())
+                continue
+            if lead not in (0x00, 0x01, 0x80, 0x81):
+                # skip to the next plausible start
+                i = 1
+                while i < len(buf) and buf[i] not in (0x00, 0x01, 0x80, 0x81, NXT_SERVER_LINK_QUERY, NXT_SERVER_CLOSE):
+                    i += 1
+                out.append(Garbage(bytes(buf[:i])))
+                del buf[:i]
+                continue
+            n = request_length(buf)
+            if n is None:
+                break
+            if n == -1 or n > len(buf):
+                if n == -1:
+                    n = len(buf)
+                else:
+                    break
+            out.append(bytes(buf[:n]))
+            del buf[:n]
+        return out
+
+    def flush(self) -> bytes:
+        """Bytes of an incomplete telegram still waiting (e.g. to answer them as short at end of stream)."""
+        rest = bytes(self._buf)
+        self._buf.clear()
+        return rest
