@@ -61,12 +61,15 @@ class BluetoothDecoder:
     ``[MIN_TELEGRAM, max_length]`` raises :class:`FramingError`; the decoder has then already dropped the first
     byte, so the next call carries on looking for a valid message (resynchronisation).
 
-    ``requests=True`` applies the brick's limits: 128 bytes, except WRITE (0x83) telegrams, which may be extended.
+    ``requests=True`` applies the brick's limits: 128 bytes, except WRITE (0x83) telegrams, which may be extended,
+    and a body must start with a request type; otherwise a body must start with the reply type 0x02.  Checking the
+    first body byte is what lets the decoder find its way back after garbage.
     """
 
     def __init__(self, max_length: int = MAX_BT_REPLY, requests: bool = False):
         self.max_length = max_length
         self.requests = requests
+        self._first = (0x00, 0x01, 0x80, 0x81) if requests else (0x02,)
         self._buf = bytearray()
         self.dropped = 0  #: bytes discarded while resynchronising
         self.errors = 0  #: framing errors skipped by :meth:`feed`
@@ -95,6 +98,12 @@ class BluetoothDecoder:
             self.dropped += 1
             raise FramingError(
                 f"Bluetooth length prefix {length} outside {MIN_TELEGRAM}..{limit}; dropped one byte to resynchronise")
+        if len(buf) > 2 and buf[2] not in self._first:
+            del buf[0]
+            self.dropped += 1
+            raise FramingError(
+                f"Bluetooth message starting 0x{buf[1]:02X} is not a {'request' if self.requests else 'reply'}; "
+                "dropped one byte to resynchronise")
         if len(buf) < 2 + length:
             return NEED_DATA
         telegram = bytes(buf[2: 2 + length])
