@@ -240,7 +240,10 @@ def find_ultimate_gain_by_sweep(
 # -- relay feedback ------------------------------------------------------------------------------------------
 @dataclass
 class RelayResult:
-    """Relay experiment: Ku = 4d/(π·a), Tu [s], the limit cycle's amplitude a and the logged run."""
+    """Relay experiment: Ku = 4d/(π·a) with a the amplitude of the limit cycle's fundamental, Tu [s], and the
+    logged run. ``amplitude_peak`` (half the peak-to-peak) and ``ku_peak`` are the hand method's numbers.
+    The describing function is an approximation: on 1/(s+1)³ it is within 4 %, on a motor position plant
+    10/(s(0.1s+1)) with a 30 ms delay Ku comes out ~10 % low and Tu ~6 % long."""
 
     ku: float
     tu_s: float
@@ -249,6 +252,11 @@ class RelayResult:
     t_s: np.ndarray
     y: np.ndarray
     u: np.ndarray
+    amplitude_peak: float = math.nan
+    ku_peak: float = math.nan
+    phase_deg: float = math.nan
+    """Phase of the plant at 2π/Tu from the fundamentals of y and u: how far the cycle sits from −180°
+    (hysteresis and the harmonics of the square wave move it)."""
 
 
 def relay_autotune(
@@ -303,9 +311,21 @@ def relay_autotune(
         )
     first, last = rises[-n_cycles - 1], rises[-1]
     tu = (t[last] - t[first]) / n_cycles
-    amp = 0.5 * float(np.ptp(ys[first:last]))
+    amp_peak = 0.5 * float(np.ptp(ys[first:last]))
+    # The describing function compares the relay's fundamental 4d/π with the fundamental of y. Reading a off
+    # the peaks instead overstates it when y is far from a sine (a triangle-like wave behind an integrator:
+    # by 23 %), so a is the first Fourier coefficient over the whole cycles.
+    yw = ys[first:last] - ys[first:last].mean()
+    uw = us[first:last] - us[first:last].mean()
+    phasor = np.exp(-2j * np.pi * np.arange(len(yw)) / (len(yw) / n_cycles))
+    y1 = 2.0 * np.sum(yw * phasor) / len(yw)
+    # u[k] acts on the plant over (t_k, t_k+1], y[k] is read at its end: half a sample between the two.
+    u1 = 2.0 * np.sum(uw * phasor) / len(uw) * np.exp(-1j * np.pi * ts_s / tu)
+    amp = float(abs(y1))
     ku = 4.0 * relay_amplitude / (math.pi * amp)
-    return RelayResult(ku, float(tu), amp, n_cycles, t, ys, us)
+    ku_peak = 4.0 * relay_amplitude / (math.pi * amp_peak)
+    phase = math.degrees(np.angle(y1 / u1))
+    return RelayResult(ku, float(tu), amp, n_cycles, t, ys, us, amp_peak, ku_peak, phase)
 
 
 def zoh_stepper(
