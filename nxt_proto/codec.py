@@ -18,7 +18,7 @@ import construct as cs
 
 from .commands import BY_NAME, COMMANDS, Command
 from .constants import NO_REPLY_BIT, TelegramType
-from .fields import AsciiZ, FieldSpec, check_value
+from .fields import AsciiZ, FieldSpec, check_value, natural_range
 from .status import ProtocolError, error_for
 
 __all__ = [
@@ -46,22 +46,27 @@ _FMT_OF = re.compile(r"this\['(\w+)'\]")
 
 
 class _Layout:
-    """One construct Struct compiled to a struct.Struct plus a variable tail (at most one, last)."""
+    """One construct Struct compiled to a struct.Struct plus a variable tail (at most one, last).
 
-    def __init__(self, command: Command, fields: tuple[FieldSpec, ...], header: str):
+    ``header`` is the number of bytes before the fields (2 for requests ``type op``, 3 for replies).
+    """
+
+    def __init__(self, command: Command, fields: tuple[FieldSpec, ...], header: int):
         self.command = command
         self.fields = fields
+        self.header = header
         self.names = [spec.name for spec in fields]
         self.construct = cs.Struct(*(spec.name / spec.con for spec in fields))
         self.fast = True
         self.tail: str | None = None  # None, "greedy" or the name of the count field
-        self.tail_index = -1
         self.computed: list[tuple[int, int]] = []  # (index of length field, index of the field it measures)
         self.strings: list[int] = []
         self.arrays: list[tuple[int, int]] = []  # (index, count)
-        fmt = header
+        fmt = ""
+        offsets: list[str] = []  # format before each field, to find a count field's byte offset
         for i, spec in enumerate(fields):
             con = spec.con
+            offsets.append(fmt)
             if hasattr(con, "length_of"):
                 fmt += con.subcon.fmtstr[-1]
                 self.computed.append((i, self.names.index(con.length_of)))
@@ -72,43 +77,48 @@ class _Layout:
                 self.strings.append(i)
             elif isinstance(con, cs.Bytes) and isinstance(con.length, int):
                 fmt += f"{con.length}s"
-            elif isinstance(con, cs.Array) and isinstance(con.subcon, cs.FormatField) and isinstance(con.count, int):
+            elif (isinstance(con, cs.Array) and isinstance(con.subcon, cs.FormatField)
+                  and isinstance(con.count, int)):
                 fmt += f"{con.count}{con.subcon.fmtstr[-1]}"
                 self.arrays.append((i, con.count))
             elif i == len(fields) - 1 and con is cs.GreedyBytes:
-                self.tail, self.tail_index = "greedy", i
+                self.tail = "greedy"
             elif i == len(fields) - 1 and hasattr(con, "count_field"):
-                self.tail, self.tail_index = con.count_field, i
+                self.tail = con.count_field
             else:
                 self.fast = False
-        self.struct = struct.Struct("<" + fmt)
-        self.fixed_size = self.struct.size
-        self.simple = not (self.computed or self.strings or self.arrays or self.tail)
+        assert len(self.arrays) <= 1, "one array per layout"
+        self.body = struct.Struct("<" + fmt)
+        #: Total bytes of the header and the fixed fields.
+        self.fixed_size = header + self.body.size
+        self.simple = self.fast and not (self.computed or self.strings or self.arrays or self.tail)
         self.count_index = self.names.index(self.tail) if self.tail not in (None, "greedy") else -1
+        ci = self.count_index
+        self.count_offset = header + struct.calcsize("<" + offsets[ci]) if ci >= 0 else 0
+        self.count_width = struct.calcsize("<" + offsets[ci + 1]) - struct.calcsize("<" + offsets[ci]) if ci >= 0 else 0
 
     # -- decoding -------------------------------------------------------------------------------------------
-    def decode(self, data: bytes, offset: int) -> tuple:
+    def decode(self, data: bytes) -> tuple:
+        header = self.header
         if not self.fast:
             try:
-                obj = self.construct.parse(data[offset:])
+                obj = self.construct.parse(data[header:])
             except cs.ConstructError as exc:
                 raise ShortTelegramError(f"{self.command.name}: {exc}") from None
             return tuple(obj[n] for n in self.names)
-        size = self.struct.size - offset
-        if len(data) - offset < size:
+        if len(data) < self.fixed_size:
             raise ShortTelegramError(
-                f"{self.command.name}: {len(data) - offset} payload bytes, need {size}")
-        values = self.struct.unpack_from(data, 0)[offset:] if offset else self.struct.unpack_from(data)
+                f"{self.command.name}: {len(data) - header} payload bytes, need {self.body.size}")
+        values = self.body.unpack_from(data, header)
         if self.simple:
             return values
         values = list(values)
-        if self.arrays:
-            for i, count in self.arrays:
-                values[i: i + count] = [list(values[i: i + count])]
+        for i, count in self.arrays:
+            values[i: i + count] = [list(values[i: i + count])]
         for i in self.strings:
             values[i] = values[i].split(b"\0", 1)[0].decode("latin-1")
         if self.tail is not None:
-            rest = data[self.struct.size:]
+            rest = data[self.fixed_size:]
             if self.tail == "greedy":
                 values.append(bytes(rest))
             else:
@@ -120,26 +130,68 @@ class _Layout:
         return tuple(values)
 
     # -- encoding -------------------------------------------------------------------------------------------
-    def encode(self, head: tuple, values: tuple) -> bytes:
+    def encode(self, head: bytes, values: tuple) -> bytes:
+        if self.simple:
+            return head + self.body.pack(*values)
         if not self.fast:
             try:
-                return bytes(head) + self.construct.build(dict(zip(self.names, values)))
+                return head + self.construct.build(dict(zip(self.names, values)))
             except (cs.ConstructError, UnicodeError) as exc:
                 raise ValueError(f"{self.command.name}: {exc}") from None
-        if self.simple:
-            return self.struct.pack(*head, *values)
         vals = list(values)
         for i, of in self.computed:
             vals[i] = len(vals[of])
-        tail = b""
-        if self.tail is not None:
-            tail = vals.pop()
+        tail = vals.pop() if self.tail is not None else b""
         for i in self.strings:
             vals[i] = vals[i].encode("ascii")
-        if self.arrays:
-            for i, _count in reversed(self.arrays):
-                vals[i: i + 1] = list(vals[i])
-        return self.struct.pack(*head, *vals) + tail
+        for i, _count in self.arrays:
+            vals[i: i + 1] = list(vals[i])
+        return head + self.body.pack(*vals) + tail
+
+
+class _Checks:
+    """Validation plan of one message class: fast integer checks, the rest through check_value.
+
+    Byte-sized fields check membership in a precomputed set of allowed values, wider ones a single range;
+    anything unusual (an int subclass, a wrong type, a value out of range) falls through to ``check_value``,
+    which raises the error naming the field and its range.
+    """
+
+    def __init__(self, command: Command, fields: tuple[FieldSpec, ...]):
+        self.name = command.name
+        self.sets: list[tuple[int, frozenset[int], FieldSpec]] = []
+        self.ranges: list[tuple[int, int, int, FieldSpec]] = []
+        self.others: list[tuple[int, FieldSpec]] = []
+        for i, spec in enumerate(fields):
+            nat = natural_range(spec.con)
+            if nat is None or spec.computed:
+                self.others.append((i, spec))
+                continue
+            ranges = spec.allowed or (nat,)
+            if sum(hi - lo + 1 for lo, hi in ranges) <= 256:
+                self.sets.append((i, frozenset(v for lo, hi in ranges for v in range(lo, hi + 1)), spec))
+            elif len(ranges) == 1:
+                self.ranges.append((i, ranges[0][0], ranges[0][1], spec))
+            else:
+                self.others.append((i, spec))
+
+    def run(self, msg: tuple, layout: _Layout) -> None:
+        for i, allowed, spec in self.sets:
+            v = msg[i]
+            if v.__class__ is not int or v not in allowed:
+                check_value(self.name, spec, v)  # raises, or accepts an int subclass in range
+        for i, lo, hi, spec in self.ranges:
+            v = msg[i]
+            if v.__class__ is not int or v < lo or v > hi:
+                check_value(self.name, spec, v)
+        for i, spec in self.others:
+            if spec.computed and msg[i] is None:
+                continue
+            check_value(self.name, spec, msg[i])
+        for i, of in layout.computed:
+            if msg[i] is not None and msg[i] != len(msg[of]):
+                raise ValueError(f"{self.name}.{layout.names[i]}={msg[i]} does not match "
+                                 f"len({layout.names[of]})={len(msg[of])}")
 
 
 class Message(tuple):
@@ -148,60 +200,56 @@ class Message(tuple):
     __slots__ = ()
     command: ClassVar[Command]
     _layout: ClassVar[_Layout]
+    _checks: ClassVar[_Checks]
     _fields: ClassVar[tuple[str, ...]]
 
     def validate(self) -> None:
         """Raise ValueError naming the first field whose value may not be built."""
-        name = self.command.name
-        for spec, value in zip(self._layout.fields, self):
-            if spec.computed and value is None:
-                continue
-            check_value(name, spec, value)
-        for i, of in self._layout.computed:
-            if self[i] is not None and self[i] != len(self[of]):
-                raise ValueError(f"{name}.{self._fields[i]}={self[i]} does not match len({self._fields[of]})"
-                                 f"={len(self[of])}")
+        self._checks.run(self, self._layout)
 
 
 class Request(Message):
     __slots__ = ()
+    _head: ClassVar[bytes]
+    _head_no_reply: ClassVar[bytes]
 
     def encode(self, reply: bool = True, validate: bool = True) -> bytes:
         """The telegram bytes; ``reply=False`` sets the no-reply bit. Validation runs before any byte exists."""
         if validate:
-            self.validate()
-        cmd = self.command
-        ttype = (TelegramType.SYSTEM if cmd.system else TelegramType.DIRECT) | (0 if reply else NO_REPLY_BIT)
-        return self._layout.encode((ttype, cmd.opcode), self)
+            self._checks.run(self, self._layout)
+        return self._layout.encode(self._head if reply else self._head_no_reply, self)
 
 
 class Reply(Message):
     __slots__ = ()
+    _opcode: ClassVar[int]
 
     def encode(self, status: int = 0) -> bytes:
         """The reply telegram ``02 op status payload`` (used by the emulator)."""
-        return self._layout.encode((TelegramType.REPLY, self.command.opcode, status), self)
+        return self._layout.encode(bytes((TelegramType.REPLY, self._opcode, status)), self)
 
 
 def _make(cmd: Command, kind: str) -> type[Message]:
     fields = cmd.request_fields if kind == "request" else cmd.reply_fields
     names = [spec.name for spec in fields]
-    base = namedtuple(cmd.name, names, defaults=[None] * len(names) if fields else None)
-    header = "BB" if kind == "request" else "BBB"
-    layout = _Layout(cmd, fields, header)
+    layout = _Layout(cmd, fields, 2 if kind == "request" else 3)
+    # only classes with computed length fields need defaults (filled in by __new__)
+    base = namedtuple(cmd.name, names, defaults=[None] * len(names) if layout.computed else None)
     doc_lines = [cmd.doc, "", "Fields:"] + [f"  {s.name}: {s.doc}" for s in fields]
-    ns: dict[str, Any] = {"__slots__": (), "command": cmd, "_layout": layout, "__doc__": "\n".join(doc_lines)}
+    ns: dict[str, Any] = {"__slots__": (), "command": cmd, "_layout": layout, "_checks": _Checks(cmd, fields),
+                          "__doc__": "\n".join(doc_lines), "_opcode": cmd.opcode}
+    if kind == "request":
+        ttype = TelegramType.SYSTEM if cmd.system else TelegramType.DIRECT
+        ns["_head"] = bytes((ttype, cmd.opcode))
+        ns["_head_no_reply"] = bytes((ttype | NO_REPLY_BIT, cmd.opcode))
     cls_name = cmd.name if kind == "request" else cmd.name + "Reply"
     cls = type(cls_name, (base, Request if kind == "request" else Reply), ns)
     cls.__module__ = __name__
     for i, spec in enumerate(fields):
         setattr(cls, spec.name, property(operator.itemgetter(i), doc=spec.doc))
-    if not fields:
-        cls.__new__ = lambda c: tuple.__new__(c, ())  # type: ignore[method-assign]
-    else:
+    if layout.computed:
         required = [spec.name for spec in fields if not spec.computed]
         base_new = base.__new__
-
         computed = layout.computed
 
         def __new__(c, *args, __base_new=base_new, __required=required, __computed=computed, **kwargs):
@@ -209,7 +257,7 @@ def _make(cmd: Command, kind: str) -> type[Message]:
             missing = [n for n in __required if getattr(obj, n) is None]
             if missing:
                 raise TypeError(f"{c.__name__}() missing field(s): {', '.join(missing)}")
-            if __computed and any(obj[i] is None for i, _ in __computed):
+            if any(obj[i] is None for i, _ in __computed):
                 values = list(obj)
                 for i, of in __computed:
                     if values[i] is None:
@@ -218,12 +266,11 @@ def _make(cmd: Command, kind: str) -> type[Message]:
             return obj
 
         cls.__new__ = __new__  # type: ignore[method-assign]
-        # decoding bypasses the checks
-        cls._from_tuple = classmethod(lambda c, t: tuple.__new__(c, t))  # type: ignore[attr-defined]
-    if not fields:
-        cls._from_tuple = classmethod(lambda c, t: tuple.__new__(c, ()))  # type: ignore[attr-defined]
     return cls
 
+
+#: Decoding bypasses the constructors' checks: the bytes were what they were.
+_new = tuple.__new__
 
 #: Command → request class / reply class.
 REQUESTS: dict[Command, type[Request]] = {}
@@ -293,7 +340,7 @@ def decode_request(data: bytes) -> DecodedRequest:
     if cmd is None:
         raise UnknownCommandError(system, data[1])
     cls = REQUESTS[cmd]
-    return DecodedRequest(ttype, cmd, cls._from_tuple(cls._layout.decode(data, 2)))  # type: ignore[attr-defined]
+    return DecodedRequest(ttype, cmd, _new(cls, cls._layout.decode(data)))
 
 
 def decode_reply(data: bytes, expect) -> Reply:
@@ -313,11 +360,11 @@ def decode_reply(data: bytes, expect) -> Reply:
     status = data[2]
     if status:
         try:
-            payload = cls._from_tuple(cls._layout.decode(data, 3))  # type: ignore[attr-defined]
+            payload = _new(cls, cls._layout.decode(data))
         except ProtocolError:
             payload = None
         raise error_for(status, cmd.opcode, cmd.name, payload)
-    return cls._from_tuple(cls._layout.decode(data, 3))  # type: ignore[attr-defined]
+    return _new(cls, cls._layout.decode(data))
 
 
 def error_reply(cmd: Command, status: int, payload: bool = True) -> bytes:

@@ -26,8 +26,10 @@ from .fields import AsciiZ, FieldSpec, computed_length, counted_bytes, f
 u8, s8, u16, s16, u32, s32 = cs.Int8ul, cs.Int8sl, cs.Int16ul, cs.Int16sl, cs.Int32ul, cs.Int32sl
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Command:
+    """One row of the table; compared and hashed by identity (each command exists once)."""
+
     opcode: int
     name: str
     system: bool

@@ -23,7 +23,7 @@ def describe(telegram: bytes) -> str:
             return f"reply to unknown opcode 0x{op:02X}, status 0x{status:02X} ({meaning(status)})"
         head = f"reply {cmd.name} status 0x{status:02X} ({meaning(status)})"
         try:
-            msg = REPLIES[cmd]._from_tuple(REPLIES[cmd]._layout.decode(telegram, 3))
+            msg = tuple.__new__(REPLIES[cmd], REPLIES[cmd]._layout.decode(telegram))
         except ProtocolError as exc:
             return f"{head}; payload not decodable: {exc}"
         return f"{head}: {msg!r}"

@@ -157,18 +157,15 @@ def expected_reply_length(head: bytes) -> int | None:
         return layout.fixed_size
     if layout.tail == "greedy":
         return len(head)
-    count_off = layout.struct.size - _count_width(layout)
-    if len(head) < layout.struct.size:
+    return _counted_length(layout, head)
+
+
+def _counted_length(layout, head: bytes) -> int | None:
+    """Length of a layout whose tail is counted by its last fixed field, once that field has arrived."""
+    if len(head) < layout.fixed_size:
         return None
-    width = _count_width(layout)
-    count = int.from_bytes(head[count_off: count_off + width], "little")
-    return layout.struct.size + count
-
-
-def _count_width(layout) -> int:
-    # the count field is the last fixed field before the tail
-    fmt = layout.struct.format
-    return struct.calcsize("<" + fmt[-1])
+    off = layout.count_offset
+    return layout.fixed_size + int.from_bytes(head[off: off + layout.count_width], "little")
 
 
 # -- nxt-server --------------------------------------------------------------------------------------------------
@@ -205,11 +202,7 @@ def request_length(head: bytes) -> int | None:
         return -1
     if layout.tail is None:
         return layout.fixed_size
-    if len(head) < layout.struct.size:
-        return None
-    idx = layout.count_index
-    count = REQUESTS[cmd]._layout.struct.unpack_from(bytes(head[: layout.struct.size]))[2 + idx]
-    return layout.struct.size + count
+    return _counted_length(layout, head)
 
 
 class NxtServerSplitter:

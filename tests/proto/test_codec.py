@@ -108,7 +108,7 @@ def test_invalid_values_can_still_be_sent_for_conformance_checks():
 
 
 def test_missing_fields_are_a_type_error_naming_them():
-    with pytest.raises(TypeError, match="missing field.*power"):
+    with pytest.raises(TypeError, match="missing .*power"):
         codec.SetOutputState(port=0)
 
 
