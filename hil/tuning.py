@@ -277,7 +277,7 @@ def relay_autotune(
     with ``hysteresis`` ε (same unit as the measurement) around ``setpoint``. After ``t_end_s`` seconds, the
     last ``n_cycles`` full cycles give the period Tu and the amplitude a (half the peak-to-peak of the
     measurement); Ku = 4d/(π·a). With hysteresis the cycle runs where the plant's phase is −180° + asin(ε/a),
-    slower than the true crossing, and Ku comes out low (on 1/(s+1)³ with ε/a ≈ 5 %: about −9 %); keep ε just
+    slower than the true crossing, and Ku comes out low (on 1/(s+1)³ with ε/a ≈ 5 %: about −13 %); keep ε just
     above the measurement noise (1 encoder count) and d large.
     """
     if not relay_amplitude > 0:
