@@ -1,0 +1,331 @@
+"""What every transport shares: the request/reply discipline, resynchronisation, and the framed byte stream.
+
+A transport moves telegram bytes (``nxt_proto``) to one brick and back.  Each link module (``usb``, ``serial``,
+``bt``, ``tcp``, ``nxtserver``, ``emu``) only supplies the few primitives that differ — open, write one telegram,
+read one reply, drain, close — and :class:`Transport` does the rest (pyserial URL-handler shape):
+
+- one request in flight: a :class:`threading.Lock` serialises callers;
+- the reply's type byte and opcode are checked against the request; replies to other opcodes are dropped;
+- on a timeout :class:`~hil.errors.LinkTimeout` is raised and the link is marked *dirty*: before the next request
+  the transport drains its input and sends a *barrier* request with a different opcode (KeepAlive, or
+  GetFirmwareVersion when the request is itself a KeepAlive); the brick answers in order, so everything received
+  before the barrier's reply is a late answer to an earlier request and is discarded.  The next request therefore
+  never gets the reply meant for the one that timed out, even when that reply arrives late.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Protocol
+
+from nxt_proto.codec import REPLIES, REQUESTS
+from nxt_proto.commands import COMMANDS
+from nxt_proto.constants import NO_REPLY_BIT, TelegramType
+from nxt_proto.framing import bt_frame
+
+from ..errors import LinkClosed, LinkError, LinkTimeout, describe_request
+
+__all__ = [
+    "Clock", "WallClock", "WALL_CLOCK", "Transport", "FramedStreamTransport", "ReplyScanner",
+    "reply_length_bounds", "USB_LIMITS", "BLUETOOTH_LIMITS",
+]
+
+#: Data bytes per Read / Write: USB replies and requests are one 64-byte packet (reference §3: Read ≤ 58 data
+#: bytes, Write ≤ 61).  Bluetooth: 118 like nxt-python's devfile backend — a Read reply of 6 + 118 bytes stays
+#: below the 122-byte extended-read threshold and a Write of 4 + 118 bytes fits the brick's 128-byte receive buffer,
+#: so neither needs the extended forms.
+USB_LIMITS = (58, 61)
+BLUETOOTH_LIMITS = (118, 118)
+
+_KEEP_ALIVE = bytes((TelegramType.DIRECT, 0x0D))
+_GET_FIRMWARE_VERSION = bytes((TelegramType.SYSTEM, 0x88))
+_MAX_REPLY = 0xFFFF
+
+
+class Clock(Protocol):
+    def monotonic(self) -> float: ...
+
+    def sleep(self, seconds: float) -> None: ...
+
+
+class WallClock:
+    """The host's clock: what real links (and the real-time emulator) run on."""
+
+    @staticmethod
+    def monotonic() -> float:
+        return time.monotonic()
+
+    @staticmethod
+    def sleep(seconds: float) -> None:
+        if seconds > 0:
+            time.sleep(seconds)
+
+    def __repr__(self) -> str:
+        return "WallClock()"
+
+
+WALL_CLOCK = WallClock()
+
+
+def reply_length_bounds(telegram: bytes) -> int:
+    """The longest reply the request can get (bytes, without framing), from the command table.
+
+    Error replies can be as short as 3 bytes; a success reply has the fixed layout plus, for counted tails (Read,
+    ReadIOMap, PollCommand…), the count the request asked for.
+    """
+    cmd = COMMANDS.get((bool(telegram[0] & 0x01), telegram[1]))
+    if cmd is None:
+        return _MAX_REPLY
+    layout = REPLIES[cmd]._layout
+    if not layout.fast or layout.tail == "greedy":
+        return _MAX_REPLY
+    if layout.tail is None:
+        return layout.fixed_size
+    req = REQUESTS[cmd]._layout
+    if "count" in req.names and req.fast and len(telegram) >= req.struct.size:
+        count = req.struct.unpack_from(telegram)[2 + req.names.index("count")]
+        return layout.fixed_size + count
+    return _MAX_REPLY
+
+
+def _check_telegram(telegram: bytes, reply: bool) -> bytes:
+    telegram = bytes(telegram)
+    if len(telegram) < 2:
+        raise ValueError(f"a request telegram has at least type and opcode, got {telegram.hex()!r}")
+    if telegram[0] not in (0x00, 0x01, 0x80, 0x81):
+        raise ValueError(f"byte 0 of {telegram.hex()!r} is 0x{telegram[0]:02X}, not a request type")
+    wants = not telegram[0] & NO_REPLY_BIT
+    if reply and not wants:
+        raise ValueError(f"{describe_request(telegram)} has the no-reply bit set; use send() for it")
+    if not reply and wants:
+        raise ValueError(f"{describe_request(telegram)} asks for a reply; use request() for it")
+    return telegram
+
+
+class Transport:
+    """Base of every link.  Subclasses set ``link``, ``max_read``, ``max_write`` and implement the primitives."""
+
+    #: "usb" | "bluetooth" | "emu"
+    link: str = "usb"
+    max_read: int = USB_LIMITS[0]
+    max_write: int = USB_LIMITS[1]
+
+    def __init__(self, url: str):
+        self.url = url
+        self.clock: Clock = WALL_CLOCK
+        self._lock = threading.Lock()
+        self._closed = False
+        self._dirty = False
+        #: replies and bytes discarded while resynchronising (for diagnostics)
+        self.dropped_replies = 0
+        self.timeouts = 0
+
+    # -- public API ---------------------------------------------------------------------------------------------
+    def request(self, telegram: bytes, timeout_s: float = 1.0) -> bytes:
+        """Send a reply-wanted telegram and return its reply (``02 op status …``)."""
+        telegram = _check_telegram(telegram, reply=True)
+        with self._lock:
+            self._check_open()
+            if self._dirty:
+                self._resync(telegram, timeout_s)
+            return self._exchange(telegram, timeout_s)
+
+    def send(self, telegram: bytes) -> None:
+        """Send a no-reply telegram (type 0x80 / 0x81)."""
+        telegram = _check_telegram(telegram, reply=False)
+        with self._lock:
+            self._check_open()
+            self._guard(self._write, telegram)
+
+    def close(self) -> None:
+        """Close the link; idempotent.  Does not wait for a request in flight (its read fails instead)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._close()
+        except OSError:
+            pass
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._closed else "open"
+        return f"<{type(self).__name__} {self.url} link={self.link} {state}>"
+
+    # -- the request discipline ---------------------------------------------------------------------------------
+    def _exchange(self, telegram: bytes, timeout_s: float) -> bytes:
+        self._guard(self._write, telegram)
+        start = time.monotonic()
+        reply = self._guard(self._read_reply, telegram[1], reply_length_bounds(telegram), start + timeout_s)
+        if reply is None:
+            self._dirty = True
+            self.timeouts += 1
+            raise LinkTimeout(telegram, self.url, timeout_s, time.monotonic() - start)
+        return reply
+
+    def _resync(self, telegram: bytes, timeout_s: float) -> None:
+        self._guard(self._drain)
+        barrier = _GET_FIRMWARE_VERSION if telegram[1] == _KEEP_ALIVE[1] and not telegram[0] & 1 else _KEEP_ALIVE
+        try:
+            self._exchange(barrier, timeout_s)
+        except LinkTimeout:
+            raise LinkTimeout(telegram, self.url, timeout_s) from None
+        self._dirty = False
+
+    def _guard(self, fn, *args):
+        try:
+            return fn(*args)
+        except LinkError:
+            raise
+        except OSError as exc:
+            if self._closed:
+                raise LinkClosed(f"{self.url} is closed", self.url) from exc
+            raise LinkClosed(f"{self.url}: link failed: {exc}", self.url) from exc
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise LinkClosed(f"{self.url} is closed", self.url)
+
+    # -- primitives (per link) ----------------------------------------------------------------------------------
+    def _write(self, telegram: bytes) -> None:
+        raise NotImplementedError
+
+    def _read_reply(self, opcode: int, max_len: int, deadline: float) -> bytes | None:
+        """One reply ``02 opcode …`` (others dropped) read before ``deadline`` (time.monotonic), or None."""
+        raise NotImplementedError
+
+    def _drain(self) -> None:
+        """Discard whatever input is already waiting."""
+
+    def _close(self) -> None:
+        raise NotImplementedError
+
+
+class ReplyScanner:
+    """Finds ``LL LL 02 op …`` (a length-prefixed reply to ``op``) in a Bluetooth-framed byte stream.
+
+    The brick side decodes with :class:`nxt_proto.framing.BluetoothDecoder`; the host knows which reply it waits
+    for, so it scans for exactly that: a prefix between 3 and the request's longest possible reply followed by the
+    reply type and the opcode.  Anything else — line noise, a late reply to another opcode — is skipped a byte at
+    a time, so garbage that happens to look like a length can never swallow the real reply.
+    """
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self.dropped = 0
+
+    def feed(self, data: bytes) -> None:
+        self._buf += data
+
+    def clear(self) -> None:
+        self.dropped += len(self._buf)
+        self._buf.clear()
+
+    def next_reply(self, opcode: int, max_len: int) -> bytes | None:
+        buf = self._buf
+        while len(buf) >= 2:
+            length = buf[0] | buf[1] << 8
+            if not 3 <= length <= max_len:
+                del buf[0]
+                self.dropped += 1
+                continue
+            if len(buf) < 4:
+                return None
+            if buf[2] != TelegramType.REPLY or buf[3] != opcode:
+                del buf[0]
+                self.dropped += 1
+                continue
+            if len(buf) < 2 + length:
+                return None
+            reply = bytes(buf[2: 2 + length])
+            del buf[: 2 + length]
+            return reply
+        return None
+
+
+class FramedStreamTransport(Transport):
+    """A byte stream with Bluetooth framing (2-byte LE length): serial ports, RFCOMM sockets, our TCP endpoint."""
+
+    link = "bluetooth"
+    max_read, max_write = BLUETOOTH_LIMITS
+
+    def __init__(self, url: str):
+        super().__init__(url)
+        self._scanner = ReplyScanner()
+        self._recent = b""  # the last bytes received, to quote when the peer closes
+
+    def _receive(self, timeout_s: float) -> bytes:
+        data = self._raw_read(timeout_s)
+        if data:
+            self._recent = (self._recent + data)[-256:]
+        return data
+
+    # stream primitives
+    def _raw_write(self, data: bytes) -> None:
+        raise NotImplementedError
+
+    def _raw_read(self, timeout_s: float) -> bytes:
+        """Bytes available within ``timeout_s`` (b"" when none came); raise LinkClosed at end of stream."""
+        raise NotImplementedError
+
+    def _write(self, telegram: bytes) -> None:
+        self._drain()  # cheap on a stream: stale bytes never reach the scanner
+        self._raw_write(bt_frame(telegram))
+
+    def _read_reply(self, opcode: int, max_len: int, deadline: float) -> bytes | None:
+        while True:
+            reply = self._scanner.next_reply(opcode, max_len)
+            if reply is not None:
+                return reply
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            self._scanner.feed(self._receive(remaining))
+
+    def _drain(self) -> None:
+        while True:
+            data = self._receive(0.0)
+            if not data:
+                break
+        self._scanner.clear()
+
+    def _eof(self) -> LinkClosed:
+        """The peer closed; quote any text it sent (our emulator explains a refused connection this way)."""
+        text = self._recent.decode("ascii", "replace")
+        at = text.find("nxt-hil")
+        why = f": {text[at:].strip()!r}" if at >= 0 else ""
+        return LinkClosed(f"{self.url}: the other end closed the connection{why}", self.url)
+
+
+class SocketStreamMixin:
+    """``_raw_read`` / ``_raw_write`` / ``_close`` over a connected stream socket (TCP, RFCOMM)."""
+
+    _sock = None
+
+    def _raw_write(self, data: bytes) -> None:
+        self._sock.sendall(data)
+
+    def _raw_read(self, timeout_s: float) -> bytes:
+
+        self._sock.settimeout(max(0.0, timeout_s))
+        try:
+            data = self._sock.recv(4096)
+        except (TimeoutError, BlockingIOError):
+            return b""
+        if not data:
+            raise self._eof()
+        return data
+
+    def _close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()

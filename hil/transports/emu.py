@@ -1,0 +1,126 @@
+"""``emu://``: an in-process :class:`emulator.VirtualBrick`, driven exactly like a real brick (telegram bytes in,
+reply bytes out) but without a wire.
+
+Query parameters (keywords of the same name override them): ``config`` (a brick TOML file), ``seed`` (int),
+``link`` (``none`` | ``usb`` | ``bluetooth``: the latency model, and what the brick is told the link is) and
+``clock`` (``virtual`` | ``realtime``).  ``open_transport("emu://", brick=b)`` uses an existing brick (not closed
+with the transport).
+
+On the virtual clock time moves only when the host waits: ``request`` advances the brick by the model's
+to-brick delay, lets it handle the telegram, then advances by the to-host delay; ``clock.sleep(s)`` advances it by
+``s``; ``clock.monotonic()`` is the brick's time.  On the real-time clock the brick runs on its own thread and the
+delays are real waits.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from emulator.linkmodel import get_link_model
+
+from ..errors import LinkError, LinkTimeout
+from ._url import query
+from .base import BLUETOOTH_LIMITS, USB_LIMITS, WALL_CLOCK, Transport
+
+__all__ = ["EmuTransport", "BrickClock", "transport_class"]
+
+
+class BrickClock:
+    """The virtual brick's clock seen by the host: sleeping advances the brick (whole 1 ms ticks, the fractions
+    carried over so that many short waits add up exactly)."""
+
+    def __init__(self, brick):
+        self.brick = brick
+        self._carry_ms = 0.0
+        self._lock = threading.Lock()
+
+    def monotonic(self) -> float:
+        return (self.brick.now_ms + self._carry_ms) / 1000.0
+
+    def sleep(self, seconds: float) -> None:
+        self.advance_ms(seconds * 1000.0)
+
+    def advance_ms(self, ms: float) -> None:
+        if ms <= 0:
+            return
+        with self._lock:
+            total = self._carry_ms + ms
+            whole = int(total + 1e-9)
+            self._carry_ms = max(0.0, total - whole)
+            if whole:
+                self.brick.run_for(whole)
+
+    def __repr__(self) -> str:
+        return f"BrickClock(t={self.monotonic():.3f} s)"
+
+
+class EmuTransport(Transport):
+    def __init__(self, url: str = "emu://", brick=None, config: str | None = None, seed: int | None = None,
+                 link: str | None = None, clock: str | None = None):
+        super().__init__(url)
+        params = query(url)
+        model_name = link or params.get("link", "none")
+        clock_name = clock or params.get("clock", "virtual")
+        if clock_name not in ("virtual", "realtime"):
+            raise LinkError(f"{url!r}: clock={clock_name!r}; expected virtual or realtime", url)
+        self.model = get_link_model(model_name)
+        self.link = "emu" if self.model.name == "none" else self.model.name
+        self.max_read, self.max_write = BLUETOOTH_LIMITS if self.link == "bluetooth" else USB_LIMITS
+        self._owned = brick is None
+        if brick is None:
+            brick = _make_brick(config or params.get("config"), int(seed if seed is not None
+                                                                    else params.get("seed", 0)))
+        self.brick = brick
+        self.realtime = clock_name == "realtime"
+        self._started_realtime = False
+        if self.realtime:
+            brick.start_realtime()
+            self._started_realtime = True
+            self.clock = WALL_CLOCK
+        else:
+            self.clock = BrickClock(brick)
+
+    def _wait_ms(self, ms: float) -> None:
+        if self.realtime:
+            WALL_CLOCK.sleep(ms / 1000.0)
+        else:
+            self.clock.advance_ms(ms)
+
+    def _exchange(self, telegram: bytes, timeout_s: float) -> bytes:
+        start = self.clock.monotonic()
+        self._wait_ms(self.model.to_brick_ms(len(telegram)))
+        reply = self.brick.handle(telegram, self.link)
+        if reply is None:
+            # a real brick that never answers: the host waits out its timeout
+            self._wait_ms(max(0.0, timeout_s - (self.clock.monotonic() - start)) * 1000.0)
+            self.timeouts += 1
+            raise LinkTimeout(telegram, self.url, timeout_s, self.clock.monotonic() - start)
+        reply = bytes(reply)
+        if len(reply) < 3 or reply[0] != 0x02 or reply[1] != telegram[1]:
+            raise LinkError(f"{self.url}: the brick answered opcode 0x{telegram[1]:02X} with {reply.hex()!r}",
+                            self.url)
+        self._wait_ms(self.model.to_host_ms(len(reply)))
+        return reply
+
+    def _write(self, telegram: bytes) -> None:
+        self._wait_ms(self.model.to_brick_ms(len(telegram)))
+        self.brick.handle(telegram, self.link)
+
+    def _close(self) -> None:
+        on_disconnect = getattr(self.brick, "on_disconnect", None)
+        if on_disconnect is not None:
+            on_disconnect(self.link)
+        if self._started_realtime:
+            self.brick.stop_realtime()
+        if self._owned:
+            self.brick.close()
+
+
+def _make_brick(config_path: str | None, seed: int):
+    from emulator import BrickConfig, VirtualBrick
+
+    config = BrickConfig.from_toml(config_path) if config_path else None
+    return VirtualBrick(config, seed=seed)
+
+
+transport_class = EmuTransport

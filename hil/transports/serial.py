@@ -1,0 +1,55 @@
+"""``serial://PATH``: a serial device with Bluetooth framing — /dev/rfcomm0, COM5, /dev/tty.NXT-DevB-1, or the
+emulator's pty (``nxt-hil emulate --pty``).  Opened with pyserial's ``serial_for_url``.
+
+URL forms: ``serial:///dev/rfcomm0`` (absolute path: three slashes), ``serial://COM5``; ``?baudrate=N`` is passed
+on (the RFCOMM link ignores it).
+"""
+
+from __future__ import annotations
+
+import serial as pyserial
+
+from ..errors import DeviceNotFound, LinkClosed
+from ._url import after_scheme, query
+from .base import FramedStreamTransport
+
+__all__ = ["SerialTransport", "transport_class"]
+
+
+class SerialTransport(FramedStreamTransport):
+    link = "bluetooth"
+
+    def __init__(self, url: str, baudrate: int | None = None, **serial_kw):
+        super().__init__(url)
+        self.path = after_scheme(url)
+        if not self.path:
+            raise DeviceNotFound(f"{url!r}: no device; use serial:///dev/rfcomm0 or serial://COM5", url)
+        baud = baudrate or int(query(url).get("baudrate", 115200))
+        try:
+            self._port = pyserial.serial_for_url(self.path, baudrate=baud, timeout=0, **serial_kw)
+        except (pyserial.SerialException, OSError, ValueError) as exc:
+            raise DeviceNotFound(
+                f"{url}: cannot open {self.path}: {exc} (paired and bound? on Linux `sudo rfcomm bind 0 "
+                "<address>` creates /dev/rfcomm0; the emulator prints its pty path)", url) from exc
+
+    def _raw_write(self, data: bytes) -> None:
+        try:
+            self._port.write(data)
+            self._port.flush()
+        except pyserial.SerialException as exc:
+            raise LinkClosed(f"{self.url}: write failed: {exc}", self.url) from exc
+
+    def _raw_read(self, timeout_s: float) -> bytes:
+        port = self._port
+        try:
+            port.timeout = max(0.0, timeout_s)
+            return port.read(max(1, port.in_waiting))
+        except pyserial.SerialException as exc:
+            # pyserial's "device reports readiness to read but returned no data": the device went away
+            raise LinkClosed(f"{self.url}: read failed: {exc}", self.url) from exc
+
+    def _close(self) -> None:
+        self._port.close()
+
+
+transport_class = SerialTransport
