@@ -1,0 +1,503 @@
+"""Serve one virtual brick over a pseudo-terminal, TCP and the nxt-server dialect (``nxt-hil emulate``).
+
+Endpoints (any combination):
+
+- ``pty`` — a real pseudo-terminal in raw mode with Bluetooth framing (2-byte LE length); clients open the slave
+  path as they would /dev/rfcomm0 (``serial:///dev/pts/N``, nxt-python's devfile backend).  The server keeps the
+  slave open too, so the pty survives clients closing and reopening it.  The brick sees link ``"bluetooth"``.
+- ``tcp`` — Bluetooth framing over TCP (``tcp://HOST:PORT``); link ``"bluetooth"``.
+- ``nxt_server`` — nxt-python's nxt-server dialect (``nxt-server://HOST:PORT``, nxt-python's socket backend): raw
+  telegrams split by :class:`nxt_proto.framing.NxtServerSplitter`, 0x98 answered with the link type (``usb``, or
+  ``bluetooth`` under the bluetooth link model), 0x99 = the client is closing.
+
+One thread runs a :mod:`selectors` loop over every endpoint.  The brick runs on its real-time clock; each request is
+handed to ``brick.handle`` after the link model's to-brick delay and its reply written after the to-host delay,
+scheduled on a timer heap so that a slow link never blocks the other endpoints.
+
+Like the real brick, an endpoint serves one client at a time: a second TCP client is refused — it receives one
+line of text starting ``nxt-hil:`` saying the endpoint is busy, then the connection is closed (our transports quote
+that line in their :class:`~hil.errors.LinkClosed`).  Bad input never stops the server; a client that goes away
+(EOF, reset, 0x99) makes the server call ``brick.on_disconnect(link)``, and the endpoint takes the next client.
+
+Addresses default to 127.0.0.1; any other host must be given explicitly and prints a warning.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import heapq
+import itertools
+import json
+import os
+import selectors
+import signal
+import socket
+import sys
+import threading
+import time
+import tty
+from collections.abc import Callable
+from typing import IO, Any
+
+from nxt_proto.framing import (
+    BluetoothDecoder,
+    CloseRequest,
+    Garbage,
+    LinkTypeQuery,
+    NxtServerSplitter,
+    bt_frame,
+)
+from nxt_proto.status import FramingError
+
+from .linkmodel import LinkModel, get_link_model
+
+__all__ = ["Server", "main", "parse_address", "LOOPBACK"]
+
+LOOPBACK = "127.0.0.1"
+_READ_CHUNK = 65536
+
+
+def parse_address(text: str, warn: IO[str] | None = None) -> tuple[str, int]:
+    """``"5555"``, ``":5555"``, ``"127.0.0.1:5555"``, ``"[::1]:5555"`` → (host, port); the host defaults to
+    127.0.0.1 and a non-loopback host prints a warning (the brick would be reachable from the network)."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = "", text
+    host = host.strip("[]") or LOOPBACK
+    try:
+        number = int(port)
+    except ValueError:
+        raise ValueError(f"{text!r}: expected HOST:PORT or PORT") from None
+    if not 0 <= number <= 65535:
+        raise ValueError(f"{text!r}: port {number} out of range")
+    if host not in (LOOPBACK, "localhost", "::1") and warn is not None:
+        print(f"nxt-hil emulate: warning: binding {host}:{number} makes the virtual brick reachable from other "
+              "machines", file=warn)
+    return host, number
+
+
+class _Client:
+    """One connected peer of an endpoint: its input splitter and pending output."""
+
+    def __init__(self, endpoint: _Endpoint, fd: int, sock: socket.socket | None, peer: str):
+        self.endpoint = endpoint
+        self.fd = fd
+        self.sock = sock
+        self.peer = peer
+        self.alive = True
+        self.out = bytearray()
+        self.last_due = 0.0  # keeps this client's requests and replies in order under the latency model
+        self.decoder = BluetoothDecoder(requests=True) if endpoint.framing == "bt" else None
+        self.splitter = NxtServerSplitter() if endpoint.framing == "nxt" else None
+
+    def read(self) -> bytes:
+        if self.sock is not None:
+            return self.sock.recv(_READ_CHUNK)
+        return os.read(self.fd, _READ_CHUNK)
+
+    def write(self, data: bytes) -> int:
+        if self.sock is not None:
+            return self.sock.send(data)
+        return os.write(self.fd, data)
+
+
+class _Endpoint:
+    def __init__(self, name: str, framing: str, link: str):
+        self.name = name
+        self.framing = framing  # "bt" or "nxt"
+        self.link = link  # what brick.handle is told
+        self.client: _Client | None = None
+        self.address = ""
+
+
+class Server:
+    """Serve ``brick`` on the chosen endpoints.  ``tcp`` / ``nxt_server`` are (host, port); port 0 picks one.
+
+    ``endpoints`` maps "pty" / "tcp" / "nxt_server" to the path or "HOST:PORT" clients use (the ready-file content).
+    ``trace`` (a path or a text file) receives one JSON line per telegram in and out.
+    """
+
+    def __init__(self, brick, pty: bool = False, tcp: tuple[str, int] | None = None,
+                 nxt_server: tuple[str, int] | None = None, link: str | LinkModel = "none",
+                 trace: str | IO[str] | None = None, realtime: bool = True, log: IO[str] | None = None):
+        self.brick = brick
+        self.model = link if isinstance(link, LinkModel) else get_link_model(link)
+        self._want = {"pty": pty, "tcp": tcp, "nxt_server": nxt_server}
+        self._trace_spec = trace
+        self._trace: IO[str] | None = None
+        self._realtime = realtime
+        self._log = log if log is not None else sys.stderr
+        self._sel: selectors.BaseSelector | None = None
+        self._thread: threading.Thread | None = None
+        self._stopping = threading.Event()
+        self._wake_r, self._wake_w = -1, -1
+        self._timers: list[tuple[float, int, Callable[[], None]]] = []
+        self._seq = itertools.count()
+        self._endpoints: dict[str, _Endpoint] = {}
+        self._listeners: list[socket.socket] = []
+        self._pty_fds: list[int] = []
+        self._started_realtime = False
+        self._t0 = time.monotonic()
+        self.errors = 0  #: telegrams the brick raised on, framing errors and garbage skipped
+
+    # -- lifecycle ----------------------------------------------------------------------------------------------
+    @property
+    def endpoints(self) -> dict[str, str]:
+        return {name: ep.address for name, ep in self._endpoints.items()}
+
+    def address(self, name: str) -> tuple[str, int]:
+        host, _, port = self._endpoints[name].address.rpartition(":")
+        return host.strip("[]"), int(port)
+
+    def start(self) -> Server:
+        if self._thread is not None:
+            return self
+        self._sel = selectors.DefaultSelector()
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+        self._sel.register(self._wake_r, selectors.EVENT_READ, ("wake", None))
+        if isinstance(self._trace_spec, str):
+            self._trace = open(self._trace_spec, "a", encoding="utf-8", buffering=1)  # noqa: SIM115
+        else:
+            self._trace = self._trace_spec
+        try:
+            if self._want["pty"]:
+                self._open_pty()
+            if self._want["tcp"]:
+                self._listen("tcp", "bt", "bluetooth", self._want["tcp"])
+            if self._want["nxt_server"]:
+                link = "bluetooth" if self.model.name == "bluetooth" else "usb"
+                self._listen("nxt_server", "nxt", link, self._want["nxt_server"])
+        except BaseException:
+            self._close_all()
+            raise
+        if self._realtime and hasattr(self.brick, "start_realtime"):
+            self.brick.start_realtime()
+            self._started_realtime = True
+        self._thread = threading.Thread(target=self._run, name="nxt-hil-serve", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        if self._thread is None:
+            return
+        self._stopping.set()
+        self._wake()
+        self._thread.join(timeout=5.0)
+        self._thread = None
+        self._close_all()
+        if self._started_realtime:
+            self.brick.stop_realtime()
+            self._started_realtime = False
+
+    def __enter__(self) -> Server:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def _close_all(self) -> None:
+        for ep in self._endpoints.values():
+            if ep.client is not None and ep.client.sock is not None:
+                self._drop(ep.client, notify=True)
+        for sock in self._listeners:
+            sock.close()
+        for fd in self._pty_fds:
+            os.close(fd)
+        self._listeners.clear()
+        self._pty_fds.clear()
+        for fd in (self._wake_r, self._wake_w):
+            if fd >= 0:
+                os.close(fd)
+        self._wake_r = self._wake_w = -1
+        if self._sel is not None:
+            self._sel.close()
+            self._sel = None
+        if self._trace is not None and isinstance(self._trace_spec, str):
+            self._trace.close()
+        self._trace = None
+
+    # -- endpoints ----------------------------------------------------------------------------------------------
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._pty_fds += [master, slave]
+        ep = _Endpoint("pty", "bt", "bluetooth")
+        ep.address = os.ttyname(slave)
+        ep.client = _Client(ep, master, None, ep.address)
+        self._endpoints["pty"] = ep
+        self._sel.register(master, selectors.EVENT_READ, ("client", ep.client))
+
+    def _listen(self, name: str, framing: str, link: str, where: tuple[str, int]) -> None:
+        host, port = where
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        sock = socket.socket(family, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host, port))
+        sock.listen(4)
+        sock.setblocking(False)
+        self._listeners.append(sock)
+        ep = _Endpoint(name, framing, link)
+        bound = sock.getsockname()
+        ep.address = f"[{bound[0]}]:{bound[1]}" if family == socket.AF_INET6 else f"{bound[0]}:{bound[1]}"
+        self._endpoints[name] = ep
+        self._sel.register(sock, selectors.EVENT_READ, ("listen", (ep, sock)))
+
+    # -- the loop -----------------------------------------------------------------------------------------------
+    def _wake(self) -> None:
+        try:
+            os.write(self._wake_w, b"x")
+        except OSError:
+            pass
+
+    def _run(self) -> None:
+        while not self._stopping.is_set():
+            timeout = None
+            if self._timers:
+                timeout = max(0.0, self._timers[0][0] - time.monotonic())
+            try:
+                events = self._sel.select(timeout)
+            except OSError as exc:  # pragma: no cover - a closed fd slipped in
+                self._note(f"select failed: {exc}")
+                continue
+            for key, mask in events:
+                kind, data = key.data
+                try:
+                    if kind == "wake":
+                        os.read(self._wake_r, 4096)
+                    elif kind == "listen":
+                        self._accept(*data)
+                    elif mask & selectors.EVENT_WRITE and data.alive:
+                        self._flush(data)
+                    if kind == "client" and mask & selectors.EVENT_READ and data.alive:
+                        self._receive(data)
+                except Exception as exc:  # bad input or a vanished peer never takes the server down
+                    self.errors += 1
+                    self._note(f"{kind}: {type(exc).__name__}: {exc}")
+            now = time.monotonic()
+            while self._timers and self._timers[0][0] <= now:
+                _, _, fn = heapq.heappop(self._timers)
+                try:
+                    fn()
+                except Exception as exc:
+                    self.errors += 1
+                    self._note(f"timer: {type(exc).__name__}: {exc}")
+
+    def _schedule(self, due: float, fn: Callable[[], None]) -> None:
+        heapq.heappush(self._timers, (due, next(self._seq), fn))
+
+    def _accept(self, ep: _Endpoint, listener: socket.socket) -> None:
+        try:
+            sock, peer = listener.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        peer_text = f"{peer[0]}:{peer[1]}"
+        if ep.client is not None and ep.client.alive:
+            try:
+                sock.setblocking(True)
+                sock.settimeout(0.5)
+                sock.sendall(f"nxt-hil: the {ep.name} endpoint {ep.address} is busy serving {ep.client.peer}; "
+                             "a brick serves one client at a time\n".encode("ascii"))
+            except OSError:
+                pass
+            sock.close()
+            self._note(f"{ep.name}: refused {peer_text} (busy with {ep.client.peer})")
+            return
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        client = _Client(ep, sock.fileno(), sock, peer_text)
+        ep.client = client
+        self._sel.register(sock, selectors.EVENT_READ, ("client", client))
+
+    def _drop(self, client: _Client, notify: bool = True) -> None:
+        if not client.alive:
+            return
+        client.alive = False
+        ep = client.endpoint
+        if self._sel is not None:
+            try:
+                self._sel.unregister(client.sock if client.sock is not None else client.fd)
+            except (KeyError, ValueError):
+                pass
+        if client.sock is not None:
+            client.sock.close()
+        if ep.client is client:
+            ep.client = None
+        if notify and hasattr(self.brick, "on_disconnect"):
+            try:
+                self.brick.on_disconnect(ep.link)
+            except Exception as exc:
+                self._note(f"on_disconnect({ep.link!r}) raised {type(exc).__name__}: {exc}")
+
+    def _receive(self, client: _Client) -> None:
+        try:
+            data = client.read()
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError as exc:
+            if exc.errno == errno.EIO and client.sock is None:  # pty with no client: cannot happen, slave held
+                return
+            self._drop(client)
+            return
+        if not data:
+            if client.sock is not None:
+                self._drop(client)
+            return
+        if client.decoder is not None:
+            self._frames(client, data)
+        else:
+            self._nxt_server(client, data)
+
+    def _frames(self, client: _Client, data: bytes) -> None:
+        decoder = client.decoder
+        decoder.receive_data(data)
+        while True:
+            try:
+                event = decoder.next_event()
+            except FramingError:
+                self.errors += 1
+                continue
+            if not isinstance(event, bytes):
+                return
+            self._request(client, event)
+
+    def _nxt_server(self, client: _Client, data: bytes) -> None:
+        for event in client.splitter.feed(data):
+            if isinstance(event, LinkTypeQuery):
+                self._send(client, client.endpoint.link.encode("ascii"), raw=True)
+            elif isinstance(event, CloseRequest):
+                self._flush(client)
+                self._drop(client)
+                return
+            elif isinstance(event, Garbage):
+                self.errors += 1
+            else:
+                self._request(client, event)
+
+    def _request(self, client: _Client, telegram: bytes) -> None:
+        due = max(time.monotonic() + self.model.to_brick_ms(len(telegram)) / 1000.0, client.last_due)
+        client.last_due = due
+        self._schedule(due, lambda: self._handle(client, telegram))
+
+    def _handle(self, client: _Client, telegram: bytes) -> None:
+        if not client.alive:
+            return
+        self._record("in", client.endpoint.name, telegram)
+        reply = self.brick.handle(telegram, client.endpoint.link)
+        if not reply:
+            return
+        reply = bytes(reply)
+        due = max(time.monotonic() + self.model.to_host_ms(len(reply)) / 1000.0, client.last_due)
+        client.last_due = due
+        self._schedule(due, lambda: self._send(client, reply))
+
+    def _send(self, client: _Client, payload: bytes, raw: bool = False) -> None:
+        if not client.alive:
+            return
+        if not raw:
+            self._record("out", client.endpoint.name, payload)
+            if client.decoder is not None:
+                payload = bt_frame(payload)
+        client.out += payload
+        self._flush(client)
+
+    def _flush(self, client: _Client) -> None:
+        while client.out and client.alive:
+            try:
+                n = client.write(bytes(client.out))
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self._drop(client)
+                return
+            del client.out[:n]
+        if not client.alive or self._sel is None:
+            return
+        events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.out else 0)
+        self._sel.modify(client.sock if client.sock is not None else client.fd, events, ("client", client))
+
+    # -- tracing and notes --------------------------------------------------------------------------------------
+    def _now_ms(self) -> float:
+        now = getattr(self.brick, "now_ms", None)
+        if isinstance(now, (int, float)):
+            return now
+        return round((time.monotonic() - self._t0) * 1000.0, 3)
+
+    def _record(self, direction: str, endpoint: str, telegram: bytes) -> None:
+        if self._trace is None:
+            return
+        line = {"t_ms": self._now_ms(), "dir": direction, "endpoint": endpoint, "hex": telegram.hex()}
+        self._trace.write(json.dumps(line) + "\n")
+
+    def _note(self, text: str) -> None:
+        print(f"nxt-hil emulate: {text}", file=self._log)
+
+
+# -- the command ---------------------------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="nxt-hil emulate", description="Serve a virtual NXT brick.")
+    p.add_argument("--pty", action="store_true", help="serve on a pseudo-terminal (Bluetooth framing)")
+    p.add_argument("--tcp", metavar="HOST:PORT", help="serve Bluetooth framing over TCP (host defaults to 127.0.0.1)")
+    p.add_argument("--nxt-server", metavar="HOST:PORT", help="serve the nxt-server dialect (nxt-python socket)")
+    p.add_argument("--config", metavar="FILE", help="brick configuration (TOML)")
+    p.add_argument("--flash", metavar="DIR", help="directory persisting the brick's flash")
+    p.add_argument("--link", choices=("none", "usb", "bluetooth"), help="latency model (default: the config's)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the brick")
+    p.add_argument("--trace", metavar="FILE", help="append every telegram in and out as JSON lines")
+    p.add_argument("--ready-file", metavar="PATH", help="write the endpoints as JSON once they listen")
+    return p
+
+
+def _write_ready(path: str, endpoints: dict[str, Any]) -> None:
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(endpoints, f)
+    os.replace(tmp, path)  # readers see the whole file or none
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from . import BrickConfig, VirtualBrick
+
+    if not (args.pty or args.tcp or args.nxt_server):
+        args.pty = True
+    try:
+        tcp = parse_address(args.tcp, sys.stderr) if args.tcp else None
+        nxt = parse_address(args.nxt_server, sys.stderr) if args.nxt_server else None
+    except ValueError as exc:
+        print(f"nxt-hil emulate: {exc}", file=sys.stderr)
+        return 2
+    config = BrickConfig.from_toml(args.config) if args.config else BrickConfig.default()
+    if args.flash:
+        config.flash_dir = args.flash
+    link = args.link or getattr(config, "link", "none") or "none"
+    brick = VirtualBrick(config, seed=args.seed)
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    server = Server(brick, pty=args.pty, tcp=tcp, nxt_server=nxt, link=link, trace=args.trace)
+    try:
+        server.start()
+        for name, where in server.endpoints.items():
+            print(f"nxt-hil emulate: {name} {where} (link model {link})", file=sys.stderr)
+        if args.ready_file:
+            _write_ready(args.ready_file, server.endpoints)
+        while not stop.wait(0.5):
+            pass
+    finally:
+        server.stop()
+        brick.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
