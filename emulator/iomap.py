@@ -1,0 +1,137 @@
+"""IO maps of the firmware modules: the module table, ReadIOMap/WriteIOMap and the module search (reference §3).
+
+Module names and ids are those of §3.  IO-map sizes: Output (97), Input (80), Display (1719), Sound (30),
+Loader (8) and Ui (40) follow the firmware's structures; the others (Command, Button, Comm, IOCtrl, and LowSpeed
+unless its module supplies one) are blank maps of plausible size (docs/deviations.md).  Module sizes (code) are
+not modelled: the reply's module size is 0.
+
+- ReadIOMap/WriteIOMap: unknown id → 0x90; ``offset + count`` past the map → 0x91; a ReadIOMap reply carries at
+  most 55 data bytes on USB/emu and 119 on Bluetooth (a larger count is answered with that many, Emulator
+  decision).
+- RequestFirstModule/RequestNextModule use the file patterns (``*.mod``, ``Output.mod``, ``*.*``); one search
+  at a time (a second RequestFirstModule while one is open → 0x81); no (further) match → 0x90.  The search
+  handle is 0; CloseModuleHandle of no open search → 0x88, of another handle → 0x93.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from nxt_proto import codec
+from nxt_proto.constants import ModuleId
+
+from .loader import _matches, parse_pattern
+
+__all__ = ["IOMap", "BlankIOMap", "MODULE_NAMES", "DEFAULT_SIZES"]
+
+MODULE_NOT_FOUND = 0x90
+OUT_OF_BOUNDARY = 0x91
+NO_HANDLES = 0x81
+ALREADY_CLOSED = 0x88
+ILLEGAL_HANDLE = 0x93
+ILLEGAL_NAME = 0x92
+
+MODULE_NAMES: dict[ModuleId, str] = {
+    ModuleId.COMMAND: "Command.mod", ModuleId.OUTPUT: "Output.mod", ModuleId.INPUT: "Input.mod",
+    ModuleId.BUTTON: "Button.mod", ModuleId.COMM: "Comm.mod", ModuleId.IOCTRL: "IOCtrl.mod",
+    ModuleId.SOUND: "Sound.mod", ModuleId.LOADER: "Loader.mod", ModuleId.DISPLAY: "Display.mod",
+    ModuleId.LOWSPEED: "LowSpeed.mod", ModuleId.UI: "Ui.mod",
+}
+#: sizes of the blank maps (modules that do not supply their own)
+DEFAULT_SIZES: dict[ModuleId, int] = {
+    ModuleId.COMMAND: 52, ModuleId.OUTPUT: 97, ModuleId.INPUT: 80, ModuleId.BUTTON: 36, ModuleId.COMM: 1508,
+    ModuleId.IOCTRL: 4, ModuleId.LOWSPEED: 164,
+}
+
+
+class BlankIOMap:
+    """An IO map of ``size`` bytes that remembers what is written to it."""
+
+    def __init__(self, size: int) -> None:
+        self.iomap_size = size
+        self._raw = bytearray(size)
+
+    def read_iomap(self, offset: int, count: int) -> bytes:
+        return bytes(self._raw[offset:offset + count])
+
+    def write_iomap(self, offset: int, data: bytes) -> None:
+        self._raw[offset:offset + len(data)] = data
+
+
+@dataclass
+class _Module:
+    id: int
+    name: str
+    provider: Any
+
+
+class IOMap:
+    """Owner of ReadIOMap, WriteIOMap and the module search."""
+
+    def __init__(self, providers: dict[ModuleId, Any]) -> None:
+        self.modules: list[_Module] = []
+        for mid, name in MODULE_NAMES.items():
+            p = providers.get(mid)
+            if p is None or not hasattr(p, "read_iomap") or not hasattr(p, "iomap_size"):
+                p = BlankIOMap(DEFAULT_SIZES.get(mid, 0))
+            self.modules.append(_Module(int(mid), name, p))
+        self.by_id = {m.id: m for m in self.modules}
+        self._search: list[_Module] | None = None
+        self._search_index = 0
+
+    def tick(self, now_ms: int) -> None:
+        pass
+
+    def _reply(self, cls, m: _Module):
+        return cls(0, m.name, m.id, 0, m.provider.iomap_size)
+
+    def ReadIOMap(self, msg, ctx):
+        m = self.by_id.get(msg.module_id)
+        if m is None:
+            return MODULE_NOT_FOUND
+        if msg.offset + msg.count > m.provider.iomap_size:
+            return OUT_OF_BOUNDARY
+        n = min(msg.count, ctx.limits.iomap_read_max)
+        data = bytes(m.provider.read_iomap(msg.offset, n))
+        return codec.ReadIOMapReply(msg.module_id, len(data), data)
+
+    def WriteIOMap(self, msg, ctx):
+        m = self.by_id.get(msg.module_id)
+        if m is None:
+            return MODULE_NOT_FOUND
+        if msg.offset + msg.count > m.provider.iomap_size:
+            return OUT_OF_BOUNDARY
+        m.provider.write_iomap(msg.offset, bytes(msg.data))
+        return codec.WriteIOMapReply(msg.module_id, msg.count)
+
+    def RequestFirstModule(self, msg, ctx):
+        if self._search is not None:
+            return NO_HANDLES
+        parsed = parse_pattern(msg.pattern)
+        if parsed is None:
+            return ILLEGAL_NAME
+        found = [m for m in self.modules if _matches(parsed[0], parsed[1], m.name)]
+        if not found:
+            return MODULE_NOT_FOUND
+        self._search, self._search_index = found, 1
+        return self._reply(codec.RequestFirstModuleReply, found[0])
+
+    def RequestNextModule(self, msg, ctx):
+        if self._search is None:
+            return ALREADY_CLOSED
+        if msg.handle != 0:
+            return ILLEGAL_HANDLE
+        if self._search_index >= len(self._search):
+            return MODULE_NOT_FOUND
+        m = self._search[self._search_index]
+        self._search_index += 1
+        return self._reply(codec.RequestNextModuleReply, m)
+
+    def CloseModuleHandle(self, msg, ctx):
+        if self._search is None:
+            return ALREADY_CLOSED
+        if msg.handle != 0:
+            return ILLEGAL_HANDLE
+        self._search = None
+        return codec.CloseModuleHandleReply(msg.handle)

@@ -1,0 +1,425 @@
+"""The program module: StartProgram/StopProgram, mailboxes, datalog queue — and Python "brick programs".
+
+The emulator has no bytecode VM.  StartProgram needs an existing file in flash (missing → 0xC0, §2); a file name
+registered with :func:`register` (or in ``BrickConfig.programs``) runs that Python :class:`BrickProgram`, any
+other file runs as an *idle* program, so the mailbox commands work as on a brick running an NXT-G/NXC program.
+Starting a program while one runs stops the first (Emulator decision).  Start and stop coast all motors and
+reset all counters and sensor types (``Output.reset_all()``, ``Input.reset_all()``, §6).
+
+Mailboxes (§8): 20 queues × 5 messages (0–9 inboxes, 10–19 outboxes a program leaves for the PC); a full queue
+drops its oldest message; the queues are cleared when a program starts; every mailbox command needs a running
+program (0xEC).  MessageWrite checks, in this order: program (0xEC), size 1–59 with a final NUL (0xC0), queue
+< 20 (0xEE).  MessageRead: program (0xEC), queue < 20 (0xEE), empty → 0x40 (local inbox echoed, size 0).
+
+Datalog (minimal): a program may queue entries (``api.datalog_write``, ≤ 60 bytes, queue of 5); DatalogRead
+returns the oldest (remove=1 pops it); empty queue → 0x40 with the payload zero-filled; the first read after
+the queue dropped an entry answers 0x10 (datalog buffer wrapped) with the entry.  DatalogSetTimes stores the
+sync time (``Program.datalog_sync_ms``) and succeeds.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from nxt_proto import codec
+from nxt_proto.constants import MAILBOX_COUNT, MAILBOX_DEPTH, MESSAGE_MAX_BYTES, OutputMode, RunState
+from nxt_proto.status import error_for
+
+__all__ = ["BrickProgram", "ProgramApi", "Program", "register", "registered", "MailboxEcho", "Datalogger",
+           "RXE_PLACEHOLDER"]
+
+log = logging.getLogger("emulator.program")
+
+NO_PROGRAM = 0xEC
+OUT_OF_RANGE = 0xC0
+ILLEGAL_MAILBOX = 0xEE
+MAILBOX_EMPTY = 0x40
+DATALOG_WRAPPED = 0x10
+DATALOG_ENTRY_BYTES = 60
+DATALOG_DEPTH = 5
+#: what the brick writes into flash for a configured program that has no file yet (an RXE's format string)
+RXE_PLACEHOLDER = b"MindstormsNXT\x00\x00\x05" + bytes(16)
+
+
+class BrickProgram:
+    """A program running "on the brick", ticked in the firmware's 1 ms pass.  Override what you need."""
+
+    def start(self, api: ProgramApi) -> None:
+        pass
+
+    def tick(self, api: ProgramApi, now_ms: int) -> None:
+        pass
+
+    def stop(self, api: ProgramApi) -> None:
+        pass
+
+
+_REGISTRY: dict[str, Callable[[], BrickProgram]] = {}
+
+
+def register(name: str, factory: Callable[[], BrickProgram]) -> None:
+    """Run ``factory()`` when a file called ``name`` (case-insensitive) is started."""
+    _REGISTRY[name.lower()] = factory
+
+
+def registered() -> dict[str, Callable[[], BrickProgram]]:
+    return dict(_REGISTRY)
+
+
+def resolve_factory(spec: str) -> Callable[[], BrickProgram]:
+    """A built-in name (``"echo"``, ``"datalogger"``) or ``"package.module:factory"``."""
+    if spec in BUILTINS:
+        return BUILTINS[spec]
+    module, sep, attr = spec.partition(":")
+    if not sep:
+        raise ValueError(f"program {spec!r}: a built-in ({', '.join(BUILTINS)}) or 'package.module:factory'")
+    return getattr(importlib.import_module(module), attr)
+
+
+class DataFile:
+    """A data file a program writes (a real loader handle: it counts against the 16 handles and 4 writers)."""
+
+    def __init__(self, loader, handle: int, name: str, api: ProgramApi) -> None:
+        self.loader, self.handle, self.name, self._api = loader, handle, name, api
+        self.closed = False
+
+    def write(self, data: bytes | str) -> int:
+        """Append bytes; returns how many fitted (the rest is dropped, like the firmware's 0x84)."""
+        if isinstance(data, str):
+            data = data.encode("ascii")
+        _status, n = self.loader.write(self.handle, data, self._api.now_ms)
+        return n
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self.loader.close(self.handle)
+
+
+class ProgramApi:
+    """What a :class:`BrickProgram` may do.  Everything goes through the firmware modules' own handlers, so a
+    program sees exactly what a client would."""
+
+    def __init__(self, brick) -> None:
+        self._brick = brick
+        self._ctx = None
+
+    @property
+    def now_ms(self) -> int:
+        return self._brick.now_ms
+
+    @property
+    def rng(self):
+        return self._brick.rng
+
+    @property
+    def world(self):
+        return self._brick.world
+
+    def _call(self, name: str, **fields: Any):
+        from .command import Context
+
+        brick = self._brick
+        cmd = codec.command_of(name)
+        handler = brick.command.handlers[cmd]
+        result = handler(codec.REQUESTS[cmd](**fields), Context("program", brick.now_ms, brick))
+        if isinstance(result, int):
+            if result:
+                raise error_for(result, cmd.opcode, cmd.name)
+            return None
+        if isinstance(result, tuple) and not isinstance(result, codec.Message):
+            status, reply = result
+            if status:
+                raise error_for(status, cmd.opcode, cmd.name, reply)
+            return reply
+        return result
+
+    # -- sensors ----------------------------------------------------------------------------------------
+    def set_sensor(self, port: int, sensor_type: int, sensor_mode: int = 0) -> None:
+        """SetInputMode: ``port`` 0..3."""
+        self._call("SetInputMode", port=port, sensor_type=sensor_type, sensor_mode=sensor_mode)
+
+    def read_sensor(self, port: int):
+        """GetInputValues reply: ``.raw_adc``, ``.normalized``, ``.scaled``, ``.valid``."""
+        return self._call("GetInputValues", port=port)
+
+    def reset_sensor(self, port: int) -> None:
+        self._call("ResetInputScaledValue", port=port)
+
+    # -- motors -----------------------------------------------------------------------------------------
+    def set_output(self, port: int, power: int, mode: int = OutputMode.MOTORON | OutputMode.BRAKE,
+                   regulation_mode: int = 0, turn_ratio: int = 0, run_state: int = RunState.RUNNING,
+                   tacho_limit_deg: int = 0) -> None:
+        """SetOutputState (``port`` 0..2 or 0xFF)."""
+        self._call("SetOutputState", port=port, power=power, mode=mode, regulation_mode=regulation_mode,
+                   turn_ratio=turn_ratio, run_state=run_state, tacho_limit_deg=tacho_limit_deg)
+
+    def set_pwm(self, port: int, pwm_percent: int) -> None:
+        """Direct unregulated PWM with brake between pulses (power, MOTORON|BRAKE, RUNNING)."""
+        self.set_output(port, max(-100, min(100, int(pwm_percent))))
+
+    def coast(self, port: int = 0xFF) -> None:
+        self.set_output(port, 0, mode=0, run_state=RunState.IDLE)
+
+    def motor(self, port: int):
+        """GetOutputState reply (``.tacho_count_deg``, ``.block_tacho_count_deg``, ``.rotation_count_deg``…)."""
+        return self._call("GetOutputState", port=port)
+
+    def motor_counts(self, port: int) -> tuple[int, int, int]:
+        """(TachoCount, BlockTachoCount, RotationCount) in degrees."""
+        r = self.motor(port)
+        return r.tacho_count_deg, r.block_tacho_count_deg, r.rotation_count_deg
+
+    # -- mailboxes --------------------------------------------------------------------------------------
+    def send(self, queue: int, message: bytes | str) -> None:
+        """Leave a message in ``queue`` (10–19 are the outboxes a PC reads); a NUL is added if missing."""
+        self._brick.program.post(queue, message)
+
+    def receive(self, queue: int) -> bytes | None:
+        """Pop the oldest message of ``queue`` (without its NUL), or None."""
+        q = self._brick.program.mailboxes[queue]
+        if not q:
+            return None
+        return q.popleft().rstrip(b"\0")
+
+    # -- flash ------------------------------------------------------------------------------------------
+    def create_data_file(self, name: str, size_bytes: int) -> DataFile:
+        """OpenWriteData; raises the loader's status error (0x8F exists, 0x82 no space, …)."""
+        loader = self._brick.loader
+        status, handle = loader.open_write(name, size_bytes, "program", data_file=True)
+        if status:
+            raise error_for(status, 0x8B, "OpenWriteData")
+        return DataFile(loader, handle, name, self)
+
+    def append_data_file(self, name: str) -> DataFile:
+        """OpenAppendData."""
+        loader = self._brick.loader
+        status, handle, _available = loader.open_append(name, "program")
+        if status:
+            raise error_for(status, 0x8C, "OpenAppendData")
+        return DataFile(loader, handle, name, self)
+
+    def write_file(self, name: str, data: bytes | str) -> None:
+        """Create a data file holding exactly ``data`` (replacing an existing one)."""
+        if isinstance(data, str):
+            data = data.encode("ascii")
+        loader = self._brick.loader
+        if loader.store.get(name) is not None:
+            loader.delete(name)
+        f = self.create_data_file(name, len(data))
+        f.write(data)
+        f.close()
+
+    def read_file(self, name: str) -> bytes:
+        f = self._brick.loader.store.get(name)
+        if f is None:
+            raise error_for(0x87, 0x80, "OpenRead")
+        return bytes(f.data[:f.size if f.kind else f.capacity])
+
+    # -- other ------------------------------------------------------------------------------------------
+    def datalog_write(self, data: bytes) -> None:
+        self._brick.program.datalog_push(data)
+
+    def write_poll_buffer(self, data: bytes, buffer: int = 0) -> None:
+        self._brick.comm.write_poll_buffer(data, buffer)
+
+
+class Program:
+    """Owner of the program and mailbox commands."""
+
+    def __init__(self, brick, programs: dict[str, Callable[[], BrickProgram]] | None = None) -> None:
+        self.brick = brick
+        self.programs = {k.lower(): v for k, v in (programs or {}).items()}
+        self.mailboxes: list[deque[bytes]] = [deque(maxlen=MAILBOX_DEPTH) for _ in range(MAILBOX_COUNT)]
+        self.running: str | None = None
+        self.instance: BrickProgram | None = None
+        self.api = ProgramApi(brick)
+        self.datalog: deque[bytes] = deque(maxlen=DATALOG_DEPTH)
+        self.datalog_wrapped = False
+        self.datalog_sync_ms = 0
+        self.errors: list[tuple[int, str, str]] = []  #: (now_ms, program, exception text)
+
+    # -- control ----------------------------------------------------------------------------------------
+    def factory_for(self, name: str) -> Callable[[], BrickProgram] | None:
+        key = name.lower()
+        return self.programs.get(key) or _REGISTRY.get(key)
+
+    def start(self, name: str) -> int:
+        loader = self.brick.loader
+        f = loader.store.get(name)
+        if f is None:
+            return OUT_OF_RANGE  # §2: missing file → 0xC0
+        if self.running is not None:
+            self.stop()
+        self._reset_io()
+        for q in self.mailboxes:
+            q.clear()
+        self.running = f.name
+        factory = self.factory_for(name)
+        self.instance = factory() if factory is not None else None
+        if self.instance is not None:
+            self._guard(self.instance.start, self.api)
+        return 0
+
+    def stop(self) -> int:
+        if self.running is None:
+            return NO_PROGRAM
+        inst = self.instance
+        self.instance = None
+        if inst is not None:
+            self._guard(inst.stop, self.api)
+        self.running = None
+        self._reset_io()
+        return 0
+
+    def _reset_io(self) -> None:
+        for mod in (self.brick.output, self.brick.input):
+            reset = getattr(mod, "reset_all", None)
+            if reset is not None:
+                reset()
+
+    def _guard(self, fn, *args) -> bool:
+        try:
+            fn(*args)
+            return True
+        except Exception as exc:  # noqa: BLE001 — a program error aborts the program, not the brick
+            log.exception("brick program %s failed", self.running)
+            self.errors.append((self.brick.now_ms, str(self.running), repr(exc)))
+            self.brick.stats["program_errors"] = self.brick.stats.get("program_errors", 0) + 1
+            return False
+
+    def tick(self, now_ms: int) -> None:
+        inst = self.instance
+        if inst is not None and not self._guard(inst.tick, self.api, now_ms):
+            self.instance = None
+            self.running = None
+            self._reset_io()
+
+    # -- mailboxes --------------------------------------------------------------------------------------
+    def post(self, queue: int, message: bytes | str) -> None:
+        if isinstance(message, str):
+            message = message.encode("ascii")
+        if not message.endswith(b"\0"):
+            message += b"\0"
+        if len(message) > MESSAGE_MAX_BYTES:
+            raise ValueError(f"mailbox message of {len(message)} bytes (with NUL); at most {MESSAGE_MAX_BYTES}")
+        self.mailboxes[queue].append(message)
+
+    def datalog_push(self, data: bytes) -> None:
+        if len(data) > DATALOG_ENTRY_BYTES:
+            raise ValueError(f"datalog entry of {len(data)} bytes; at most {DATALOG_ENTRY_BYTES}")
+        if len(self.datalog) == self.datalog.maxlen:
+            self.datalog_wrapped = True
+        self.datalog.append(bytes(data))
+
+    # -- handlers (§2) ----------------------------------------------------------------------------------
+    def StartProgram(self, msg, ctx):
+        return self.start(msg.filename)
+
+    def StopProgram(self, msg, ctx):
+        return self.stop()
+
+    def GetCurrentProgramName(self, msg, ctx):
+        if self.running is None:
+            return NO_PROGRAM
+        return codec.GetCurrentProgramNameReply(self.running)
+
+    def MessageWrite(self, msg, ctx):
+        if self.running is None:
+            return NO_PROGRAM
+        data = msg.message
+        if not 1 <= msg.size <= MESSAGE_MAX_BYTES or data[msg.size - 1] != 0:
+            return OUT_OF_RANGE
+        if msg.inbox >= MAILBOX_COUNT:
+            return ILLEGAL_MAILBOX
+        self.mailboxes[msg.inbox].append(bytes(data))
+        return None
+
+    def MessageRead(self, msg, ctx):
+        if self.running is None:
+            return NO_PROGRAM
+        if msg.remote_inbox >= MAILBOX_COUNT:
+            return ILLEGAL_MAILBOX
+        q = self.mailboxes[msg.remote_inbox]
+        if not q:
+            return MAILBOX_EMPTY, codec.MessageReadReply(msg.local_inbox, 0, bytes(MESSAGE_MAX_BYTES))
+        data = q.popleft() if msg.remove else q[0]
+        return codec.MessageReadReply(msg.local_inbox, len(data), data.ljust(MESSAGE_MAX_BYTES, b"\0"))
+
+    def DatalogRead(self, msg, ctx):
+        if not self.datalog:
+            return MAILBOX_EMPTY
+        data = self.datalog.popleft() if msg.remove else self.datalog[0]
+        status = DATALOG_WRAPPED if self.datalog_wrapped else 0
+        self.datalog_wrapped = False
+        return status, codec.DatalogReadReply(len(data), data.ljust(DATALOG_ENTRY_BYTES, b"\0"))
+
+    def DatalogSetTimes(self, msg, ctx):
+        self.datalog_sync_ms = msg.sync_time_ms
+        return None
+
+
+# -- built-in programs -----------------------------------------------------------------------------------
+class MailboxEcho(BrickProgram):
+    """Answers every message arriving in inbox ``n`` (0–9) by the same bytes in outbox ``n + 10``."""
+
+    def tick(self, api: ProgramApi, now_ms: int) -> None:
+        mb = api._brick.program.mailboxes
+        for n in range(10):
+            q = mb[n]
+            while q:
+                mb[n + 10].append(q.popleft())
+
+
+class Datalogger(BrickProgram):
+    """Logs a motor's RotationCount every 100 ms to an NXT-G style ``.log`` data file (§8).
+
+    File: ``Sync data\\t<period ms>``, ``Sdata\\t<port>_Rotation``, ``Time\\tRotation``, then rows
+    ``<ms since start>\\t<degrees>``, tab-separated with CRLF line ends.  A sample that cannot be read is ``-``.
+    The file is allocated at ``capacity_bytes`` at start; logging stops when it is full; stop closes it (its
+    size is then what was written).
+    """
+
+    def __init__(self, port: int = 0, filename: str = "Datalog.log", period_ms: int = 100,
+                 capacity_bytes: int = 8192) -> None:
+        self.port, self.filename, self.period_ms, self.capacity_bytes = port, filename, period_ms, capacity_bytes
+        self.file: DataFile | None = None
+        self._t0 = 0
+        self._next = 0
+        self.rows = 0
+
+    def start(self, api: ProgramApi) -> None:
+        loader = api._brick.loader
+        if loader.store.get(self.filename) is not None:
+            loader.delete(self.filename)
+        self.file = api.create_data_file(self.filename, self.capacity_bytes)
+        p = "ABC"[self.port]
+        self.file.write(f"Sync data\t{self.period_ms}\r\nSdata\t{p}_Rotation\r\nTime\tRotation\r\n")
+        self._t0 = self._next = api.now_ms
+
+    def tick(self, api: ProgramApi, now_ms: int) -> None:
+        if self.file is None or now_ms < self._next:
+            return
+        self._next += self.period_ms
+        try:
+            value = str(api.motor_counts(self.port)[2])
+        except Exception:  # noqa: BLE001 — a failed read logs "-" as NXT-G does for a missing value
+            value = "-"
+        line = f"{now_ms - self._t0}\t{value}\r\n".encode("ascii")
+        if self.file.write(line) < len(line):
+            self.file.close()
+            self.file = None
+            return
+        self.rows += 1
+
+    def stop(self, api: ProgramApi) -> None:
+        if self.file is not None:
+            self.file.close()
+            self.file = None
+
+
+BUILTINS: dict[str, Callable[[], BrickProgram]] = {"echo": MailboxEcho, "datalogger": Datalogger}

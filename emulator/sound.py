@@ -1,0 +1,80 @@
+"""The sound module: PlayTone, PlaySoundFile, StopSoundPlayback (reference §2) with an inspectable log.
+
+``brick.sound.log`` is a list of ``(now_ms, kind, what, duration_ms)``: kind ``"tone"`` (what = Hz after the
+driver's clamp to 220–14080 Hz, duration ≥ 10 ms), ``"silence"`` (a PlayTone of 0 Hz), ``"file"`` (what = the
+file name; duration 0 = loop until stopped, else -1 = once), ``"stop"``.  Sound files are not decoded: a file
+"plays" for as long as it is looping or until the next sound command.
+"""
+
+from __future__ import annotations
+
+import struct
+
+__all__ = ["Sound", "MIN_HZ", "MAX_HZ", "MIN_MS"]
+
+MIN_HZ = 220
+MAX_HZ = 14080
+MIN_MS = 10
+OUT_OF_RANGE = 0xC0
+# Sound.mod IO map: Freq u16, Duration u16, SampleRate u16, SoundFilename[20], Flags, State, Mode, Volume
+_IOMAP = struct.Struct("<HHH20sBBBB")
+STATE_IDLE, STATE_FILE, STATE_TONE = 0x00, 0x02, 0x03
+
+
+class Sound:
+    iomap_size = _IOMAP.size
+
+    def __init__(self, brick=None) -> None:
+        self.brick = brick
+        self.log: list[tuple[int, str, object, int]] = []
+        self.state = STATE_IDLE
+        self.frequency_hz = 0
+        self.duration_ms = 0
+        self.filename = ""
+        self.loop = False
+        self.until_ms = 0
+        self.volume = 4
+
+    def tick(self, now_ms: int) -> None:
+        if self.state == STATE_TONE and now_ms >= self.until_ms:
+            self.state = STATE_IDLE
+
+    def _file_exists(self, name: str) -> bool:
+        loader = getattr(self.brick, "loader", None)
+        return loader is not None and loader.store.get(name) is not None
+
+    def PlayTone(self, msg, ctx):
+        hz, ms = msg.frequency_hz, max(msg.duration_ms, MIN_MS)
+        if hz == 0:
+            self.log.append((ctx.now_ms, "silence", 0, ms))
+        else:
+            hz = min(max(hz, MIN_HZ), MAX_HZ)
+            self.log.append((ctx.now_ms, "tone", hz, ms))
+        self.state, self.frequency_hz, self.duration_ms = STATE_TONE, hz, ms
+        self.until_ms = ctx.now_ms + ms
+        return None
+
+    def PlaySoundFile(self, msg, ctx):
+        if not self._file_exists(msg.filename):
+            return OUT_OF_RANGE  # §2: missing file → 0xC0
+        self.loop = bool(msg.loop)
+        self.filename = msg.filename
+        self.state = STATE_FILE
+        self.log.append((ctx.now_ms, "file", msg.filename, 0 if self.loop else -1))
+        return None
+
+    def StopSoundPlayback(self, msg, ctx):
+        self.state = STATE_IDLE
+        self.loop = False
+        self.log.append((ctx.now_ms, "stop", None, 0))
+        return None
+
+    def read_iomap(self, offset: int, count: int) -> bytes:
+        raw = _IOMAP.pack(self.frequency_hz, self.duration_ms, 8000, self.filename.encode("latin-1")[:19],
+                          0, self.state, 0x01 if self.loop else 0x00, self.volume)
+        return raw[offset:offset + count]
+
+    def write_iomap(self, offset: int, data: bytes) -> None:
+        raw = bytearray(self.read_iomap(0, self.iomap_size))
+        raw[offset:offset + len(data)] = data
+        self.volume = raw[-1]
