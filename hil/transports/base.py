@@ -15,14 +15,18 @@ read one reply, drain, close — and :class:`Transport` does the rest (pyserial 
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from typing import Protocol
 
-from nxt_proto.codec import REPLIES, REQUESTS
-from nxt_proto.commands import COMMANDS
+import construct as cs
+
+from nxt_proto.codec import decode_request, error_reply
+from nxt_proto.commands import COMMANDS, Command
 from nxt_proto.constants import NO_REPLY_BIT, TelegramType
 from nxt_proto.framing import bt_frame
+from nxt_proto.status import ProtocolError
 
 from ..errors import LinkClosed, LinkError, LinkTimeout, describe_request
 
@@ -68,25 +72,34 @@ class WallClock:
 WALL_CLOCK = WallClock()
 
 
-def reply_length_bounds(telegram: bytes) -> int:
-    """The longest reply the request can get (bytes, without framing), from the command table.
+@functools.cache
+def _reply_shape(cmd: Command) -> tuple[int, bool]:
+    """(fixed reply length including ``02 op status``, whether a variable tail follows)."""
+    fixed = len(error_reply(cmd, 0))
+    try:
+        cmd.reply.sizeof()
+    except cs.SizeofError:
+        return fixed, True
+    return fixed, False
 
-    Error replies can be as short as 3 bytes; a success reply has the fixed layout plus, for counted tails (Read,
-    ReadIOMap, PollCommand…), the count the request asked for.
+
+def reply_length_bounds(telegram: bytes) -> tuple[int, int]:
+    """(shortest, longest) length of a *success* reply to this request (bytes, without framing), from the table.
+
+    A success reply has the fixed layout plus, for counted tails (Read, ReadIOMap, PollCommand…), at most the count
+    the request asked for.  Error replies (status ≠ 0) may be as short as 3 bytes and no longer than the longest.
     """
     cmd = COMMANDS.get((bool(telegram[0] & 0x01), telegram[1]))
     if cmd is None:
-        return _MAX_REPLY
-    layout = REPLIES[cmd]._layout
-    if not layout.fast or layout.tail == "greedy":
-        return _MAX_REPLY
-    if layout.tail is None:
-        return layout.fixed_size
-    req = REQUESTS[cmd]._layout
-    if "count" in req.names and req.fast and len(telegram) >= req.struct.size:
-        count = req.struct.unpack_from(telegram)[2 + req.names.index("count")]
-        return layout.fixed_size + count
-    return _MAX_REPLY
+        return 3, _MAX_REPLY
+    fixed, tail = _reply_shape(cmd)
+    if not tail:
+        return fixed, fixed
+    try:
+        count = getattr(decode_request(telegram).message, "count", None)
+    except ProtocolError:
+        count = None
+    return fixed, fixed + count if isinstance(count, int) else _MAX_REPLY
 
 
 def _check_telegram(telegram: bytes, reply: bool) -> bytes:
@@ -200,8 +213,10 @@ class Transport:
     def _write(self, telegram: bytes) -> None:
         raise NotImplementedError
 
-    def _read_reply(self, opcode: int, max_len: int, deadline: float) -> bytes | None:
-        """One reply ``02 opcode …`` (others dropped) read before ``deadline`` (time.monotonic), or None."""
+    def _read_reply(self, opcode: int, bounds: tuple[int, int], deadline: float) -> bytes | None:
+        """One reply ``02 opcode …`` (others dropped) read before ``deadline`` (time.monotonic), or None.
+
+        ``bounds`` is :func:`reply_length_bounds` of the request."""
         raise NotImplementedError
 
     def _drain(self) -> None:
@@ -216,8 +231,9 @@ class ReplyScanner:
 
     The brick side decodes with :class:`nxt_proto.framing.BluetoothDecoder`; the host knows which reply it waits
     for, so it scans for exactly that: a prefix between 3 and the request's longest possible reply followed by the
-    reply type and the opcode.  Anything else — line noise, a late reply to another opcode — is skipped a byte at
-    a time, so garbage that happens to look like a length can never swallow the real reply.
+    reply type and the opcode.  A success status (0) also needs at least the fixed reply length.  Anything else —
+    line noise, a late reply to another opcode — is skipped a byte at a time, so garbage that happens to look like a
+    length prefix cannot swallow the real reply.
     """
 
     def __init__(self) -> None:
@@ -231,17 +247,19 @@ class ReplyScanner:
         self.dropped += len(self._buf)
         self._buf.clear()
 
-    def next_reply(self, opcode: int, max_len: int) -> bytes | None:
+    def next_reply(self, opcode: int, bounds: tuple[int, int]) -> bytes | None:
+        """The next reply to ``opcode`` whose length fits ``bounds`` (success) or 3..max (error), or None."""
+        lo, hi = bounds
         buf = self._buf
         while len(buf) >= 2:
             length = buf[0] | buf[1] << 8
-            if not 3 <= length <= max_len:
+            if not 3 <= length <= hi:
                 del buf[0]
                 self.dropped += 1
                 continue
-            if len(buf) < 4:
+            if len(buf) < 5:
                 return None
-            if buf[2] != TelegramType.REPLY or buf[3] != opcode:
+            if buf[2] != TelegramType.REPLY or buf[3] != opcode or (buf[4] == 0 and length < lo):
                 del buf[0]
                 self.dropped += 1
                 continue
@@ -282,9 +300,9 @@ class FramedStreamTransport(Transport):
         self._drain()  # cheap on a stream: stale bytes never reach the scanner
         self._raw_write(bt_frame(telegram))
 
-    def _read_reply(self, opcode: int, max_len: int, deadline: float) -> bytes | None:
+    def _read_reply(self, opcode: int, bounds: tuple[int, int], deadline: float) -> bytes | None:
         while True:
-            reply = self._scanner.next_reply(opcode, max_len)
+            reply = self._scanner.next_reply(opcode, bounds)
             if reply is not None:
                 return reply
             remaining = deadline - time.monotonic()

@@ -74,7 +74,7 @@ class NxtServerTransport(SocketStreamMixin, Transport):
         self._drain()
         self._sock.sendall(telegram)
 
-    def _read_reply(self, opcode: int, max_len: int, deadline: float) -> bytes | None:
+    def _read_reply(self, opcode: int, bounds: tuple[int, int], deadline: float) -> bytes | None:
         buf = self._buf
         while True:
             # skip to "02 opcode": anything before is stale or noise

@@ -137,7 +137,7 @@ class UsbTransport(Transport):
         except self._usb.core.USBError as exc:
             raise self._access_error(exc) from None
 
-    def _read_reply(self, opcode: int, max_len: int, deadline: float) -> bytes | None:
+    def _read_reply(self, opcode: int, bounds: tuple[int, int], deadline: float) -> bytes | None:
         while True:
             reply = self._packet(deadline)
             if reply is None:
