@@ -1,8 +1,9 @@
 """Motors: :class:`Motor` (one output port) and :class:`SyncedMotors` (a synchronised pair).
 
-``turn`` uses the firmware's own tacho limit (§6): one SetOutputState with the limit, then GetOutputState is polled
-on the transport clock until the run state is IDLE.  The firmware then coasts with |PWM| stepping down 1 per ms,
-which is where the overshoot comes from; ``brake=True`` follows with "off with brake" to stop at once.
+``turn`` uses the firmware's own tacho limit (§6): SetOutputState with the limit, then GetOutputState is polled on
+the transport clock until the run state is IDLE.  The firmware then coasts with |PWM| stepping down 1 per ms,
+which is where the overshoot comes from; a slow final segment and ``brake=True`` ("off with brake") keep it small
+(see :meth:`Motor.turn`).
 Constructors do no I/O (so the objects have async twins in :mod:`hil.aio`).
 """
 
@@ -98,26 +99,43 @@ class Motor:
 
     idle = coast
 
-    def turn(self, power: int, degrees: int, brake: bool = True, regulated: bool = True,
-             timeout_s: float | None = None) -> MotorState:
-        """Turn by ``degrees`` (its sign, times power's, gives the direction) using the firmware's tacho limit, and
-        wait until the run state is IDLE; with ``brake`` the motor is then held by "off with brake".
+    def turn(self, power: int, degrees: int, brake: bool = True, regulated: bool = False,
+             timeout_s: float | None = None, approach_power: int = 15, approach_deg: int | None = None) -> MotorState:
+        """Turn by ``degrees`` (its sign times power's gives the direction) with the firmware's tacho limit and wait
+        until the run state is IDLE; with ``brake`` the motor is then held by "off with brake".
+
+        At the limit the firmware goes IDLE and *coasts* (§6), so a fast motor overshoots by tens of degrees.  When
+        ``|power| > approach_power`` the last ``approach_deg`` (default ``min(|degrees|/2, 1.5·|power|)``) are
+        therefore run as a second limited segment at ``approach_power``; the firmware's targets are cumulative (a
+        new limit counts from the previous target, not from where the motor is), so the two segments end exactly
+        at ``degrees`` however far the motor coasted in between.  ``approach_deg=0`` sends one SetOutputState.
+        Unregulated is the default: speed regulation keeps driving the set speed up to the limit and overshoots
+        more (measured on the emulator: 20–50° at power 50–100 regulated, 3–8° unregulated with the approach).
 
         Returns the state read when the motor stopped. Raises :class:`MotorTimeout` (after braking) if it does not
         finish in ``timeout_s`` (default: from the power and the distance).
         """
         power = _check_power(power)
-        if power == 0 and degrees:
+        total = abs(int(degrees))
+        if total == 0:
+            return self.state()
+        if power == 0:
             raise ValueError(f"motor {self.name}: cannot turn {degrees}° with power 0")
-        signed = abs(power) * (-1 if (power < 0) != (degrees < 0) else 1)
+        sign = -1 if (power < 0) != (degrees < 0) else 1
+        if approach_deg is None:
+            approach_deg = min(total // 2, int(1.5 * abs(power))) if abs(power) > approach_power else 0
+        approach_deg = max(0, min(int(approach_deg), total - 1))
+        segments = [(sign * abs(power), total - approach_deg)]
+        if approach_deg:
+            segments.append((sign * abs(approach_power), approach_deg))
         mode = OutputMode.MOTORON | (OutputMode.BRAKE if brake else 0) | (OutputMode.REGULATED if regulated else 0)
         reg = RegulationMode.SPEED if regulated else RegulationMode.IDLE
-        if degrees == 0:
-            return self.state()
-        self.brick.set_output_state(self.port, signed, mode, reg, 0, RunState.RUNNING, abs(int(degrees)))
-        timeout = _default_timeout_s(power, degrees) if timeout_s is None else timeout_s
+        clock = self.brick.clock
+        deadline = clock.monotonic() + (_default_timeout_s(power, degrees) if timeout_s is None else timeout_s)
         try:
-            final = self.wait_idle(timeout)
+            for seg_power, limit in segments:
+                self.brick.set_output_state(self.port, seg_power, mode, reg, 0, RunState.RUNNING, limit)
+                final = self.wait_idle(max(0.0, deadline - clock.monotonic()))
         except MotorTimeout:
             self.brake()
             raise
