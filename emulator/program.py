@@ -94,6 +94,12 @@ class DataFile:
         _status, n = self.loader.write(self.handle, data, self._api.now_ms)
         return n
 
+    @property
+    def room(self) -> int:
+        """Bytes that still fit in the allocation."""
+        h = self.loader.handles[self.handle]
+        return 0 if self.closed or h is None else h.file.capacity - len(h.file.data)
+
     def close(self) -> None:
         if not self.closed:
             self.closed = True
@@ -410,10 +416,11 @@ class Datalogger(BrickProgram):
         except Exception:  # noqa: BLE001 — a failed read logs "-" as NXT-G does for a missing value
             value = "-"
         line = f"{now_ms - self._t0}\t{value}\r\n".encode("ascii")
-        if self.file.write(line) < len(line):
+        if len(line) > self.file.room:  # full: stop logging, keep whole lines only
             self.file.close()
             self.file = None
             return
+        self.file.write(line)
         self.rows += 1
 
     def stop(self, api: ProgramApi) -> None:
