@@ -17,6 +17,12 @@ def make_brick(config: BrickConfig | None = None, **transport_kw) -> tuple[Brick
 
 
 @pytest.fixture
+def new_brick():
+    """``new_brick(config=None, **transport_kw) -> (Brick, VirtualBrick)``; the test owns (closes) the Brick."""
+    return make_brick
+
+
+@pytest.fixture
 def vbrick() -> VirtualBrick:
     return VirtualBrick(BrickConfig(programs={"echo.rxe": "echo", "log.rxe": "datalogger"}), seed=1)
 
