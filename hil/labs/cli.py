@@ -1,0 +1,104 @@
+"""``nxt-hil lab NAME`` and ``nxt-hil demo``: registered with :mod:`hil.cli` through ``register(register_command)``.
+
+    nxt-hil lab sysid --brick emu://?link=bluetooth --out out/sysid --duration 6
+    nxt-hil lab pid-observe --brick usb:// --out out/observe      # hold the hub from 3 to 5 s
+    nxt-hil demo --out out/demo
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from hil.labs import LABS, lab_module
+
+#: --duration means the main record of each lab.
+_DURATION_KEY = {"pid-observe": "duration_s", "sysid": "duration_s", "pid-position": "step_s",
+                 "model-pid": "step_s"}
+
+
+def _lab_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", choices=list(LABS), help="the lab (seed section 2.1–2.4)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default out/NAME)")
+    p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None,
+                   help="emu:// only: the link's latency model")
+    p.add_argument("--seed", type=int, default=None, help="emu:// only: the emulator's random seed")
+    p.add_argument("--port", choices=("A", "B", "C"), default=None, help="motor port (default B)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="length of the main record [s] (pid-observe, sysid: the run; pid-position, model-pid: "
+                        "each step response)")
+    p.add_argument("--ts", type=float, default=None, metavar="S", help="loop / sample period [s]")
+    p.add_argument("--setpoint", type=float, default=None, metavar="DEG", help="pid-position, model-pid: setpoint")
+    p.add_argument("--switch-period", type=float, default=None, metavar="S",
+                   help="sysid: PRBS clock (the seed: 2 s = 0.5 Hz)")
+    p.add_argument("--friction", type=float, default=None, metavar="NM",
+                   help="pid-observe on emu://: friction torque 3–5 s (0: none)")
+    p.add_argument("--overshoot", type=float, default=None, metavar="PCT", help="model-pid: overshoot spec")
+    p.add_argument("--settling", type=float, default=None, metavar="S", help="model-pid: 2 %% settling-time spec")
+    p.add_argument("--model-from", type=Path, default=None, metavar="JSON",
+                   help="model-pid: use the model of a sysid summary.json instead of running sysid")
+
+
+def _lab_options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = {"link": args.link, "seed": args.seed}
+    if args.port is not None:
+        opts["port"] = "ABC".index(args.port)
+    if args.duration is not None:
+        opts[_DURATION_KEY[args.name]] = args.duration
+    if args.ts is not None:
+        opts["sample_s" if args.name == "pid-observe" else "ts_s"] = args.ts
+    if args.setpoint is not None:
+        opts["setpoint_deg"] = args.setpoint
+    if args.switch_period is not None:
+        opts["switch_period_s"] = args.switch_period
+    if args.friction is not None:
+        opts["friction_nm"] = args.friction
+    if args.overshoot is not None:
+        opts["overshoot_percent"] = args.overshoot
+    if args.settling is not None:
+        opts["settling_time_s"] = args.settling
+    if args.model_from is not None:
+        opts["model_from"] = args.model_from
+    return opts
+
+
+def _lab(args: argparse.Namespace) -> int:
+    module = lab_module(args.name)
+    out = args.out if args.out is not None else Path("out") / args.name
+    module.run(args.brick, out, **_lab_options(args))
+    print(f"results: {out / 'summary.json'}")
+    return 0
+
+
+def _demo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory (index.html)")
+    p.add_argument("--short", action="store_true", help="shorter records (CI)")
+    p.add_argument("--seed", type=int, default=None, help="the emulator's random seed")
+    p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None, help="the link's latency model")
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from hil.labs import demo
+
+    demo.run(args.brick, args.out, short=args.short, seed=args.seed, link=args.link)
+    return 0
+
+
+def register(register_command: Callable[..., None]) -> None:
+    register_command("lab", _lab_args, _lab, "run a DC-motor lab of the seed (pid-observe, pid-position, sysid, "
+                                             "model-pid)")
+    register_command("demo", _demo_args, _demo, "sysid → model-pid → balancing robot on the emulator, index.html")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry (``python -m hil.labs.cli lab sysid``), for when hil.cli is not at hand."""
+    from hil import cli
+
+    register(cli.register_command)
+    return cli.main(argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

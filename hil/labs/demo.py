@@ -1,0 +1,155 @@
+"""``nxt-hil demo``: the main job on the embedded emulator, in virtual time.
+
+sysid (2.3) → model-pid (2.4, designed on the model sysid just identified) → the balancing robot (NXTway-GS) and
+the cart-pendulum when their labs (``hil.labs.nxtway``, ``hil.labs.cart``, each ``run(brick_url, out_dir, **opts)
+-> dict``) are installed. Every lab writes into its own sub-directory; ``index.html`` shows every figure and number.
+"""
+
+from __future__ import annotations
+
+import html
+import importlib
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from hil.labs import model_pid, sysid
+from hil.labs.common import format_table, jsonable
+
+TITLE = "nxt-hil demo: DC motor identification and model-based PID, then the balancing robot"
+
+#: Optional labs written elsewhere: (directory, module, title).
+OPTIONAL_LABS = (("nxtway", "hil.labs.nxtway", "NXTway-GS balancing robot"),
+                 ("cart", "hil.labs.cart", "Pendulum on a cart"))
+
+
+def _optional(module: str) -> Callable[..., dict[str, Any]] | None:
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name == module:
+            return None
+        raise
+    fn = getattr(mod, "run", None)
+    return fn if callable(fn) else None
+
+
+def _flatten(d: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    out: list[tuple[str, Any]] = []
+    if isinstance(d, dict):
+        for k, v in d.items():
+            if k in ("files", "options", "history", "motor"):
+                continue
+            out += _flatten(v, f"{prefix}{k}.")
+    elif isinstance(d, list) and d and all(isinstance(x, (int, float)) for x in d):
+        out.append((prefix[:-1], ", ".join(f"{x:.4g}" if isinstance(x, float) else str(x) for x in d)))
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            out += _flatten(v, f"{prefix}{i}.")
+    else:
+        out.append((prefix[:-1], d))
+    return out
+
+
+def write_index(out: Path, sections: list[tuple[str, str, dict[str, Any] | None, str]]) -> Path:
+    """``sections``: (title, sub-directory, summary or None, error text)."""
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(TITLE)}</title>",
+             "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}table{border-collapse:collapse}"
+             "td{border-bottom:1px solid #ddd;padding:2px 8px;font-size:90%}img{max-width:100%}</style></head><body>",
+             f"<h1>{html.escape(TITLE)}</h1>"]
+    for title, sub, summary, error in sections:
+        parts.append(f"<h2>{html.escape(title)}</h2>")
+        if summary is None:
+            parts.append(f"<p>{html.escape(error)}</p>")
+            continue
+        parts.append(f"<p><a href='{sub}/summary.json'>{sub}/summary.json</a></p>")
+        figures: list[str] = []
+        for root, s in ((sub, summary), *((f"{sub}/sysid", summary.get("sysid_summary")),)):
+            if isinstance(s, dict):
+                figures += [f"{root}/{name}" for name in s.get("files", {}).get("figures", [])]
+        if not figures:
+            figures = sorted(str(p.relative_to(out)) for p in (out / sub).glob("**/*.png"))
+        for fig in figures:
+            parts.append(f"<p><img src='{html.escape(fig)}' alt='{html.escape(fig)}'></p>")
+        rows = "".join(f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(str(v))}</td></tr>"
+                       for k, v in _flatten(jsonable(summary)))
+        parts.append(f"<table>{rows}</table>")
+    parts.append("</body></html>")
+    path = out / "index.html"
+    path.write_text("\n".join(parts), encoding="utf-8")
+    return path
+
+
+def run(brick_url: str = "emu://", out_dir: Path | str = "out/demo", *, short: bool = False, seed: int | None = None,
+        link: str | None = None, **options: Any) -> dict[str, Any]:
+    """Run the demo; returns {"sections": {name: summary}, "timings_s": ..., "index": path}."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    common = {"seed": seed, "link": link}
+    sysid_opts: dict[str, Any] = {**common, **({"duration_s": 6.0} if short else {})}
+    mp_opts: dict[str, Any] = {**common}
+    sections: list[tuple[str, str, dict[str, Any] | None, str]] = []
+    results: dict[str, Any] = {}
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    s_id = sysid.run(brick_url, out / "sysid", **sysid_opts)
+    timings["sysid"] = time.perf_counter() - t0
+    sections.append(("2.3 System identification", "sysid", s_id, ""))
+    results["sysid"] = s_id
+
+    t0 = time.perf_counter()
+    s_mp = model_pid.run(brick_url, out / "model-pid", model_from=out / "sysid" / "summary.json", **mp_opts)
+    timings["model-pid"] = time.perf_counter() - t0
+    sections.append(("2.4 PID designed on the identified model", "model-pid", s_mp, ""))
+    results["model-pid"] = s_mp
+
+    for sub, module, title in OPTIONAL_LABS:
+        fn = _optional(module)
+        if fn is None:
+            sections.append((title, sub, None, f"not run: {module} is not installed"))
+            continue
+        t0 = time.perf_counter()
+        try:
+            s = fn(brick_url, out / sub, **({"short": True} if short else {}))
+        except Exception as exc:  # one broken optional lab must not lose the others' results
+            sections.append((title, sub, None, f"failed: {type(exc).__name__}: {exc}"))
+            results[sub] = {"error": f"{type(exc).__name__}: {exc}"}
+            continue
+        finally:
+            timings[sub] = time.perf_counter() - t0
+        sections.append((title, sub, s, ""))
+        results[sub] = s
+
+    index = write_index(out, sections)
+    rows: list[tuple] = [
+        ("sysid: DC gain", s_id["dc_gain"], "°/s per %"),
+        ("sysid: time constant", s_id["tau_s"] * 1000, "ms"),
+        ("sysid: fit validation / verification",
+         f"{s_id['fit_validation_percent']:.1f} / {s_id['fit_verification_percent']:.1f}", "%"),
+        ("model-pid: Kp, Ki, Kd", ", ".join(f"{s_mp['gains'][k]:.3g}" for k in ("kp", "ki", "kd")), ""),
+        ("model-pid: overshoot predicted / measured",
+         f"{s_mp['predicted']['overshoot_percent']:.1f} / {s_mp['measured']['overshoot_percent']:.1f}", "%"),
+        ("model-pid: phase margin", s_mp["margins"]["phase_margin_deg"], "°"),
+    ]
+    if "plant" in s_id:
+        lin = s_id["plant"]["linearised"]
+        rows.insert(2, ("plant (emulator): gain, τ",
+                        f"{lin['gain_deg_per_s_per_pwm']:.3g}, {lin['tau_s'] * 1000:.3g} ms", ""))
+    for sub, _, _title in OPTIONAL_LABS:
+        s = results.get(sub)
+        if isinstance(s, dict) and "error" not in s:
+            for k, v in list(s.items()):
+                if isinstance(v, (int, float)):
+                    rows.append((f"{sub}: {k}", v, ""))
+        elif isinstance(s, dict):
+            rows.append((f"{sub}", s["error"], ""))
+    rows.append(("wall time", sum(timings.values()), "s"))
+    print(format_table(TITLE, rows))
+    print(f"report: {index}")
+    summary = {"sections": results, "timings_s": timings, "index": str(index)}
+    (out / "summary.json").write_text(json.dumps(jsonable({k: v for k, v in summary.items() if k != "sections"})
+                                                 | {"labs": list(results)}, indent=2) + "\n", encoding="utf-8")
+    return summary
