@@ -142,13 +142,17 @@ def _s16(x: int) -> int:
     return x - 0x10000 if x & 0x8000 else x
 
 
+def _unconnected_adc(now_ms: int) -> int:
+    return SENSOR_RESOLUTION
+
+
 class _InPort:
     __slots__ = (
         # IO map record
         "custom_zero", "ad_raw", "sensor_raw", "sensor_value", "type", "mode", "boolean", "digi_dir", "digi_in",
         "digi_out", "custom_pct", "custom_active", "invalid",
         # module variables
-        "old_type", "invalid_timer", "edge_cnt", "debounce", "last_angle", "sample_cnt", "pins", "device",
+        "old_type", "invalid_timer", "edge_cnt", "debounce", "last_angle", "sample_cnt", "pins", "device", "adc",
     )
 
     def __init__(self, device: Any) -> None:
@@ -173,6 +177,8 @@ class _InPort:
         self.sample_cnt = 0
         self.pins = _PINS_BY_TYPE[0]
         self.device = device
+        # A device without an analog output (an I²C sensor) leaves the analog pin floating: 1023.
+        self.adc = getattr(device, "raw_adc", None) or _unconnected_adc
 
 
 class Input:
@@ -237,24 +243,24 @@ class Input:
     def _calc(self, p: _InPort, t: int, now_ms: int) -> None:
         fs = _FULL_SCALE.get(t)
         if fs is not None:
-            raw = p.device.raw_adc(now_ms)
+            raw = p.adc(now_ms)
             p.ad_raw = raw
             v = raw - fs[0] if raw >= fs[0] else 0
             v = v * 100 // fs[1]
             n = SENSOR_RESOLUTION - (v if v < SENSOR_RESOLUTION else SENSOR_RESOLUTION)
         elif t in _PLAIN:
-            n = p.ad_raw = p.device.raw_adc(now_ms)
+            n = p.ad_raw = p.adc(now_ms)
         elif t == _CUSTOM:
             pins = self._custom_pins(p)
             if pins != p.pins:
                 p.pins = pins
                 self._push_pins(p)
-            raw = p.ad_raw = p.device.raw_adc(now_ms)
+            raw = p.ad_raw = p.adc(now_ms)
             v = raw - p.custom_zero if raw >= p.custom_zero else 0
             v = v * 100 // p.custom_pct if p.custom_pct else 0
             n = v if v < SENSOR_RESOLUTION else SENSOR_RESOLUTION
         elif t == _TEMPERATURE:
-            raw = p.ad_raw = p.device.raw_adc(now_ms)
+            raw = p.ad_raw = p.adc(now_ms)
             r = 290 if raw < 290 else (928 if raw > 928 else raw)
             tenths_c = 700 - _cdiv((r - 290) * 900, 638)
             n = (tenths_c + 200) * SENSOR_RESOLUTION // 900
