@@ -127,7 +127,8 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/model-pid", **opti
                                  "pwm_predicted_percent": u_pred})
     figs = [
         plots.plot_step_comparison(out / "step.png",
-                                   {"predicted (model)": (t_pred, y_pred), "measured (brick)": (t, y)}, setpoint=setpoint, ylabel="position [°]",
+                                   {"predicted (model)": (t_pred, y_pred), "measured (brick)": (t, y)},
+                                   setpoint=setpoint, ylabel="position [°]",
                                    title=f"{o['structure']} designed for ≤ {o['overshoot_percent']:g} % overshoot, "
                                          f"Ts ≤ {o['settling_time_s']:g} s"),
         plots.plot_bode(out / "bode.png", {"loop C·G/s": design.loop_tf}, title="Open loop with margins"),
