@@ -7,6 +7,7 @@ valid again — it is invalid for 20 ms after a type change, 300 ms for sound (�
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from nxt_proto import status
@@ -176,8 +177,8 @@ class UltrasonicSensor:
     """LEGO ultrasonic (I²C address 0x02 on a LOWSPEED_9V port).
 
     Fewest round trips: the first read configures the port and puts the sensor in continuous mode (``02 41 02``)
-    once; every read after that is LSWrite(``02 42``, rx 1) + LSGetStatus (repeated while the bus answers 0x20
-    pending, ``poll_s`` apart on the transport clock) + LSRead.  :attr:`last_round_trips` and :attr:`round_trips`
+    once; every read after that is LSWrite(``02 42``, rx 1), a wait of the expected bus time, LSGetStatus
+    (repeated while the bus answers 0x20 pending, ``poll_s`` apart on the transport clock) and LSRead.  :attr:`last_round_trips` and :attr:`round_trips`
     count the request/reply transactions.
     """
 
@@ -190,6 +191,13 @@ class UltrasonicSensor:
         self.configured = False
         self.round_trips = 0
         self.last_round_trips = 0
+
+    @staticmethod
+    def bus_time_s(tx_len: int, rx_len: int) -> float:
+        """Expected duration of an I²C transaction: bytes (plus the repeated address of a read) × 9 bits at
+        ~10 kbit/s in whole ms, plus 2 ms for loading the buffer and the firmware's 1 ms pass granularity."""
+        n = tx_len + rx_len + (1 if rx_len else 0)
+        return (math.ceil(n * 9 / 10) + 2) / 1000
 
     def _rt(self) -> None:
         self.round_trips += 1
@@ -214,6 +222,8 @@ class UltrasonicSensor:
                 if clock.monotonic() >= deadline:
                     raise
                 clock.sleep(self.poll_s)
+        # Wait out the bus time first (≈10 kbit/s, 9 bits a byte, §7) so that one status poll usually suffices.
+        clock.sleep(self.bus_time_s(len(tx), rx_len))
         while True:
             try:
                 self._rt()
