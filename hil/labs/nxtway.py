@@ -1,0 +1,465 @@
+"""Lab 4 — NXTway-GS, the two-wheeled self-balancing robot (seed section 4; models.md §2).
+
+1. Design: the linearised state space from the plant parameters, the LQR servo with integral action
+   (Q = diag(1, 6·10⁵, 1, 1, 4·10²), R = 10³·I₂); both the pure LQR gains and the original's 0.85-scaled θ̇ gain
+   are reported (:func:`hil.balance.design_nxtway_lqr`).
+2. Run it one of three ways (``mode``):
+
+   - ``on-brick``: the controller as a brick program (``nxtway.rxe``, :mod:`emulator.programs.nxtway`) every
+     4 ms, as nxtOSEK runs it; the PC only starts it, waits and stops it.
+   - ``hil``: the controller on the PC over the link (``link`` usb | bluetooth | none) every ``period_ms``: per
+     period one GetInputValues (gyro), one ReadIOMap of the Output module for both RotationCounts (or
+     GetOutputState × 2 with ``iomap=False``), then SetOutputState × 2 as no-reply telegrams. On ``emu://`` the
+     link's latency is spent in virtual time, so what balances here is what the link allows.
+   - ``sim``: the same controller directly on the plant model (no brick, no firmware) with a pure delay
+     ``delay_ms`` — the control law's own tolerance, for comparison.
+
+   ``sweep=True`` (hil) repeats a short run at growing periods on each link and reports the longest period that
+   still balances (the HIL limit per link).
+
+Scenario (emulated): the gyro (offset 607 counts, slow drift, noise, 1-count quantisation) is calibrated at rest,
+the robot balances, and at ``push_at_s`` a push adds ``push_deg_per_s`` of pitch rate (≈ 7° of tilt at 150 °/s).
+The plant's true pitch is logged for the figures (``pitch_deg``); the controller's own estimate too.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil import plots
+from hil.balance import NxtwayController, design_nxtway_lqr
+from hil.brick import Brick, connect
+from hil.datalog import Recorder
+from hil.labs.common import FixedRate, is_emu, print_table, write_csv, write_summary
+from nxt_proto.constants import ModuleId, OutputMode, RegulationMode, RunState, SensorMode, SensorType
+
+NAME = "nxtway"
+TITLE = "4 NXTway-GS self-balancing robot"
+
+PROGRAM_FILE = "nxtway.rxe"
+GYRO_PORT = 0  # S1
+LEFT, RIGHT = 1, 2  # B, C
+
+DEFAULTS: dict[str, Any] = {
+    "mode": "on-brick",  # on-brick | hil | sim
+    "link": None,  # usb | bluetooth | none (hil); None = the URL's
+    "period_ms": None,  # 4 on the brick, 10 on the PC
+    "duration_s": 20.0,
+    "push": True,
+    "push_deg_per_s": 150.0,
+    "push_at_s": 5.0,
+    "scaled": True,  # the original's 0.85 × θ̇ gain
+    "iomap": True,  # one ReadIOMap for both counters instead of GetOutputState × 2
+    "calib_s": 1.0,
+    "delay_ms": 0.0,  # sim only
+    "sweep": False,
+    "sweep_links": ("usb", "bluetooth"),
+    "sweep_periods_ms": (4, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 80, 100, 150, 200),
+    "sweep_duration_s": 8.0,
+    "balanced_band_deg": 5.0,
+    "seed": 0,
+    "gyro_offset_counts": 607.0,
+    "gyro_drift_counts_per_s": 0.02,
+    "gyro_noise_std_counts": 0.5,
+    "plots": True,
+}
+
+
+# -- the emulated robot ---------------------------------------------------------------------------------------
+def nxtway_config(o: dict[str, Any] | None = None):
+    """The BrickConfig of the robot: NXTway plant (wheels on B and C), gyro on S1, ``nxtway.rxe`` in flash."""
+    from emulator.config import BrickConfig, PortConfig
+
+    o = {**DEFAULTS, **(o or {})}
+    gyro = {"rate_source": "p0_pitch_rate_deg_per_s", "offset_counts": float(o["gyro_offset_counts"]),
+            "drift_counts_per_s": float(o["gyro_drift_counts_per_s"]),
+            "noise_std_counts": float(o["gyro_noise_std_counts"])}
+    return BrickConfig(name="NXTway", plant="nxtway", motors={0: PortConfig("none")},
+                       sensors={1: PortConfig("gyro", gyro)},
+                       programs={PROGRAM_FILE: "emulator.programs.nxtway:NxtwayProgram"}, sleep_minutes=0)
+
+
+def open_robot(brick_url: str, o: dict[str, Any]) -> Brick:
+    """Connect; on ``emu://`` without ``config=`` a fresh emulated robot (:func:`nxtway_config`)."""
+    url = with_query(brick_url, link=o["link"], seed=o["seed"])
+    if is_emu(url) and "config=" not in url:
+        from emulator import VirtualBrick
+
+        vb = VirtualBrick(nxtway_config(o), seed=int(o["seed"] or 0))
+        return connect(url, brick=vb)
+    return connect(url)
+
+
+def with_query(url: str, **params: Any) -> str:
+    """``url`` with the non-None ``params`` set in its query, for ``emu://`` only (keeps the empty ``//``)."""
+    from urllib.parse import parse_qsl, urlencode
+
+    if not is_emu(url):
+        return url
+    base, _, query = url.partition("?")
+    q = dict(parse_qsl(query, keep_blank_values=True))
+    q.update({k: str(v) for k, v in params.items() if v is not None})
+    return f"{base}?{urlencode(q)}" if q else base
+
+
+def _virtual(brick: Brick):
+    return getattr(brick.transport, "brick", None)
+
+
+def _plant(brick: Brick):
+    vb = _virtual(brick)
+    plant = getattr(getattr(vb, "world", None), "plant", None)
+    return plant if plant is not None and hasattr(plant, "push") else None
+
+
+def _schedule_push(brick: Brick, at_brick_s: float, rate_deg_per_s: float) -> bool:
+    """The push a student gives by hand: on the emulator a world event at brick time ``at_brick_s``."""
+    vb, plant = _virtual(brick), _plant(brick)
+    if vb is None or plant is None:
+        return False
+    vb.world.schedule(at_brick_s, lambda: plant.push(rate_deg_per_s))
+    return True
+
+
+# -- on the brick ---------------------------------------------------------------------------------------------
+def run_on_brick(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
+    period_ms = int(o["period_ms"] or 4)
+    cfg = f"period_ms={period_ms}\ncalib_ms={int(o['calib_s'] * 1000)}\nscaled={int(bool(o['scaled']))}\n"
+    brick.upload(cfg.encode("ascii"), "nxtway.cfg", overwrite=True)
+    vb = _virtual(brick)
+    t_start = brick.clock.monotonic()
+    brick.start_program(PROGRAM_FILE)
+    settle_s = 0.1 + float(o["calib_s"])
+    balance_t0 = t_start + settle_s
+    pushed = bool(o["push"]) and _schedule_push(brick, balance_t0 + float(o["push_at_s"]), float(o["push_deg_per_s"]))
+    end = balance_t0 + float(o["duration_s"])
+    plant = _plant(brick)
+    while brick.clock.monotonic() < end - 1e-9:
+        brick.sleep(min(1.0, end - brick.clock.monotonic()))
+        if plant is not None and plant.fallen:
+            break
+    program = getattr(getattr(vb, "program", None), "instance", None)
+    log = dict(program.log) if program is not None else {}
+    calib = float(program.controller.offset_counts) if program is not None and program.controller else math.nan
+    brick.stop_program()
+    if not log:
+        raise RuntimeError("on-brick: the program left no log (not emulated, or it stopped before balancing)")
+    t0 = program.balance_start_ms if program.balance_start_ms is not None else log["t_ms"][0]
+    rec = {
+        "t_s": (np.asarray(log["t_ms"], dtype=float) - t0) / 1000.0,
+        "pitch_deg": np.asarray(log["pitch_deg"], dtype=float),
+        "pitch_est_deg": np.asarray(log["pitch_est_deg"], dtype=float),
+        "wheel_angle_deg": np.asarray(log["wheel_angle_deg"], dtype=float),
+        "theta_est_deg": np.asarray(log["theta_est_deg"], dtype=float),
+        "pwm_l": np.asarray(log["pwm_l"], dtype=float),
+        "pwm_r": np.asarray(log["pwm_r"], dtype=float),
+    }
+    return {"record": rec, "period_ms": period_ms, "pushed": pushed, "gyro_offset_counts": calib,
+            "fallen": bool(plant.fallen) if plant is not None else None, "round_trips_per_period": 0,
+            "telegrams_per_period": 0, "overruns": 0}
+
+
+# -- on the PC ------------------------------------------------------------------------------------------------
+_COUNTS = struct.Struct("<i")
+_IOMAP_OFFSET = 32 * LEFT + 8  # RotationCount of B; C's is 32 bytes further
+_IOMAP_COUNT = 32 * (RIGHT - LEFT) + 4
+
+
+def read_counts(brick: Brick, iomap: bool) -> tuple[int, int, int]:
+    """(left, right) RotationCount [deg] and the round trips it took."""
+    if iomap:
+        data = brick.read_iomap(ModuleId.OUTPUT, _IOMAP_OFFSET, _IOMAP_COUNT)
+        return _COUNTS.unpack_from(data, 0)[0], _COUNTS.unpack_from(data, _IOMAP_COUNT - 4)[0], 1
+    left = brick.get_output_state(LEFT).rotation_count_deg
+    right = brick.get_output_state(RIGHT).rotation_count_deg
+    return left, right, 2
+
+
+def _drive(brick: Brick, port: int, pwm: int) -> None:
+    brick.set_output_state(port, pwm, OutputMode.MOTORON | OutputMode.BRAKE, RegulationMode.IDLE, 0,
+                           RunState.RUNNING, 0, reply=False)
+
+
+def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
+    """The controller on the PC: every period gyro + counters in, two no-reply SetOutputStates out."""
+    period_s = float(o["period_ms"] or 10) / 1000.0
+    vbat = brick.get_battery_level_mv()
+    gains = design_nxtway_lqr(None, vbat)
+    c = NxtwayController.for_period(gains, period_s, scaled=bool(o["scaled"]), vbat_mv=vbat)
+    brick.set_input_mode(GYRO_PORT, SensorType.LIGHT_INACTIVE, SensorMode.RAW)
+    for port in (LEFT, RIGHT):
+        _drive(brick, port, 0)
+    brick.sleep(0.1)  # the input is invalid for 20 ms after a type change
+    # calibration at rest: the robot is held still, upright
+    clock = brick.clock
+    samples: list[int] = []
+    t_end = clock.monotonic() + float(o["calib_s"])
+    while clock.monotonic() < t_end:
+        r = brick.get_input_values(GYRO_PORT)
+        if r.valid:
+            samples.append(int(r.raw_adc))
+        clock.sleep(0.004)
+    c.calibrate(samples)
+    left0, right0, _ = read_counts(brick, bool(o["iomap"]))
+    plant = _plant(brick)
+    loop = FixedRate(brick, period_s)
+    pushed = bool(o["push"]) and _schedule_push(brick, clock.monotonic() + float(o["push_at_s"]),
+                                                float(o["push_deg_per_s"]))
+    rec = Recorder()
+    t_prev: float | None = None
+    rts = 0
+    battery_every = max(1, round(1.0 / period_s))  # read the battery about once a second
+    io_ms: list[float] = []
+    fallen = False
+    t = 0.0
+    while t <= float(o["duration_s"]) + 1e-9:
+        t_io = clock.monotonic()
+        gyro = int(brick.get_input_values(GYRO_PORT).raw_adc)
+        left, right, n = read_counts(brick, bool(o["iomap"]))
+        if c.steps and c.steps % battery_every == 0:
+            c.set_battery_mv(brick.get_battery_level_mv())
+            n += 1
+        rts += 1 + n
+        dt = None if t_prev is None else t_io - t_prev
+        t_prev = t_io
+        pwm_l, pwm_r = c.step(gyro, left - left0, right - right0, dt_s=dt)
+        _drive(brick, LEFT, pwm_l)
+        _drive(brick, RIGHT, pwm_r)
+        io_ms.append((clock.monotonic() - t_io) * 1000.0)
+        rec.record(t_s=t_io - loop.t0, pitch_deg=plant.pitch_deg if plant is not None else math.nan,
+                   pitch_est_deg=c.pitch_deg, wheel_angle_deg=plant.wheel_angle_deg if plant is not None else math.nan,
+                   theta_est_deg=c.theta_deg, pwm_l=pwm_l, pwm_r=pwm_r)
+        if (plant is not None and plant.fallen) or abs(c.pitch_deg) > 60.0:
+            fallen = True
+            break
+        t = loop.wait()
+    for port in (LEFT, RIGHT):
+        _drive(brick, port, 0)
+    iterations = max(1, len(io_ms))
+    return {"record": rec.arrays(), "period_ms": period_s * 1000.0, "pushed": pushed,
+            "gyro_offset_counts": float(np.mean(samples)) if samples else math.nan, "fallen": fallen,
+            "round_trips_per_period": rts / iterations, "telegrams_per_period": rts / iterations + 2,
+            "io_ms_per_period": float(np.mean(io_ms)) if io_ms else math.nan, "overruns": loop.overruns,
+            "achieved_period_ms": float(np.mean(np.diff(rec.arrays()["t_s"]))) * 1000.0 if iterations > 1
+            else math.nan}
+
+
+# -- the model alone ------------------------------------------------------------------------------------------
+def simulate(o: dict[str, Any]) -> dict[str, Any]:
+    """The controller directly on the plant model: sample every ``period_ms``, apply after ``delay_ms``."""
+    from emulator.plants import Battery, BatteryParams, NxtwayParams, NxtwayPlant, World
+
+    rng = np.random.default_rng(int(o["seed"] or 0))
+    plant = NxtwayPlant(NxtwayParams(), rng)
+    gyro = plant.make_gyro(rng=rng, offset_counts=float(o["gyro_offset_counts"]),
+                           drift_counts_per_s=float(o["gyro_drift_counts_per_s"]),
+                           noise_std_counts=float(o["gyro_noise_std_counts"]))
+    world = World(Battery(BatteryParams()), [plant, gyro])
+    period_ms = int(o["period_ms"] or 4)
+    delay_ms = int(round(float(o["delay_ms"])))
+    vbat = world.battery.reported_mv()
+    c = NxtwayController.for_period(design_nxtway_lqr(None, vbat), period_ms / 1000.0, scaled=bool(o["scaled"]),
+                                    vbat_mv=vbat)
+    n_cal = int(float(o["calib_s"]) * 1000)
+    samples = []
+    for k in range(n_cal):
+        if k % 4 == 0:
+            samples.append(gyro.raw_adc())
+        world.step(0.001)
+    c.calibrate(samples)
+    rec = Recorder()
+    pending: list[tuple[int, int, int]] = []
+    n = int(round(float(o["duration_s"]) * 1000))
+    push_k = int(round(float(o["push_at_s"]) * 1000)) if o["push"] else -1
+    for k in range(n + 1):
+        if k == push_k:
+            plant.push(float(o["push_deg_per_s"]))
+        if k % period_ms == 0:
+            pwm_l, pwm_r = c.step(gyro.raw_adc(), plant.left.encoder_counts, plant.right.encoder_counts,
+                                  world.battery.reported_mv())
+            pending.append((k + delay_ms, pwm_l, pwm_r))
+            rec.record(t_s=k / 1000.0, pitch_deg=plant.pitch_deg, pitch_est_deg=c.pitch_deg,
+                       wheel_angle_deg=plant.wheel_angle_deg, theta_est_deg=c.theta_deg, pwm_l=pwm_l, pwm_r=pwm_r)
+        while pending and pending[0][0] <= k:
+            _, pl, pr = pending.pop(0)
+            plant.left.drive(pl, True)
+            plant.right.drive(pr, True)
+        world.step(0.001)
+        if plant.fallen:
+            break
+    return {"record": rec.arrays(), "period_ms": period_ms, "pushed": push_k >= 0, "fallen": plant.fallen,
+            "gyro_offset_counts": float(np.mean(samples)), "delay_ms": delay_ms, "round_trips_per_period": 0,
+            "telegrams_per_period": 0, "overruns": 0}
+
+
+# -- analysis -------------------------------------------------------------------------------------------------
+def analyse(rec: dict[str, np.ndarray], *, fallen: bool | None, duration_s: float, push_at_s: float | None,
+            band_deg: float = 5.0) -> dict[str, Any]:
+    """Balanced = never fell, ran the whole duration, and |pitch| < ``band_deg`` over the last 20 %."""
+    t = np.asarray(rec["t_s"], dtype=float)
+    pitch = np.asarray(rec["pitch_deg"], dtype=float)
+    if not np.isfinite(pitch).any():
+        pitch = np.asarray(rec["pitch_est_deg"], dtype=float)
+    wheel = np.asarray(rec["wheel_angle_deg"], dtype=float)
+    if not np.isfinite(wheel).any():
+        wheel = np.asarray(rec["theta_est_deg"], dtype=float)
+    ran = len(t) > 0 and t[-1] >= duration_s - 0.05
+    tail = t >= 0.8 * duration_s
+    fell = bool(fallen) or (len(pitch) > 0 and float(np.nanmax(np.abs(pitch))) > 45.0)
+    final_max = float(np.nanmax(np.abs(pitch[tail]))) if tail.any() else math.nan
+    balanced = bool(ran and not fell and final_max < band_deg)
+    out: dict[str, Any] = {
+        "balanced": balanced,
+        "fallen": fell,
+        "max_abs_pitch_deg": float(np.nanmax(np.abs(pitch))) if len(pitch) else math.nan,
+        "final_max_abs_pitch_deg": final_max,
+        "sim_seconds": float(t[-1]) if len(t) else 0.0,
+        "wheel_final_deg": float(np.nanmean(wheel[tail])) if tail.any() else math.nan,
+        "wheel_max_abs_deg": float(np.nanmax(np.abs(wheel))) if len(wheel) else math.nan,
+    }
+    if push_at_s is not None and len(t):
+        before = (t >= 1.0) & (t < push_at_s)
+        after = (t >= push_at_s) & (t < push_at_s + 2.0)
+        out["max_abs_pitch_before_push_deg"] = float(np.nanmax(np.abs(pitch[before]))) if before.any() else math.nan
+        out["push_tilt_deg"] = float(np.nanmax(np.abs(pitch[after]))) if after.any() else math.nan
+    return out
+
+
+def _one(brick_url: str, o: dict[str, Any]) -> dict[str, Any]:
+    wall0 = time.perf_counter()
+    if o["mode"] == "sim":
+        res = simulate(o)
+    else:
+        with open_robot(brick_url, o) as brick:
+            res = run_on_brick(brick, o) if o["mode"] == "on-brick" else run_hil(brick, o)
+    res["wall_seconds"] = time.perf_counter() - wall0
+    res.update(analyse(res["record"], fallen=res.get("fallen"), duration_s=float(o["duration_s"]),
+                       push_at_s=float(o["push_at_s"]) if res.get("pushed") else None,
+                       band_deg=float(o["balanced_band_deg"])))
+    return res
+
+
+def sweep(brick_url: str, o: dict[str, Any]) -> dict[str, Any]:
+    """Per link, the longest period (of ``sweep_periods_ms``) that balances through a push (hil mode)."""
+    out: dict[str, Any] = {}
+    for link in o["sweep_links"]:
+        rows = []
+        best = None
+        for period in o["sweep_periods_ms"]:
+            oo = {**o, "mode": "hil", "link": link, "period_ms": period, "duration_s": float(o["sweep_duration_s"]),
+                  "push_at_s": min(float(o["push_at_s"]), 0.4 * float(o["sweep_duration_s"]))}
+            r = _one(brick_url, oo)
+            rows.append({"period_ms": period, "balanced": r["balanced"], "max_abs_pitch_deg": r["max_abs_pitch_deg"],
+                         "io_ms_per_period": r.get("io_ms_per_period"), "overruns": r.get("overruns"),
+                         "achieved_period_ms": r.get("achieved_period_ms"), "sim_seconds": r["sim_seconds"]})
+            if r["balanced"]:
+                best = period
+            elif best is not None and period > 2 * best:
+                break
+        out[link] = {"max_balancing_period_ms": best, "runs": rows,
+                     "io_ms_per_period": rows[0]["io_ms_per_period"] if rows else None}
+    return out
+
+
+def run(brick_url: str = "emu://", out_dir: Path | str = "out/nxtway", **options: Any) -> dict[str, Any]:
+    """Run the lab; writes ``summary.json``, ``nxtway.csv`` and ``nxtway.png`` to ``out_dir``."""
+    o = {**DEFAULTS, **{k: v for k, v in options.items() if v is not None}}
+    if o["mode"] not in ("on-brick", "hil", "sim"):
+        raise ValueError(f"nxtway: mode={o['mode']!r}; on-brick, hil or sim")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    gains = design_nxtway_lqr()
+    wall0 = time.perf_counter()
+    res = _one(brick_url, o)
+    rec = res.pop("record")
+    files: list[str] = []
+    write_csv(out / "nxtway.csv", rec)
+    if o["plots"] and len(rec["t_s"]):
+        files.append(plot_run(out / "nxtway.png", rec, f"NXTway-GS {o['mode']}"
+                              + (f" over {o['link'] or 'emu'}" if o["mode"] == "hil" else "")
+                              + f", period {res['period_ms']:g} ms").name)
+    summary: dict[str, Any] = {
+        "lab": NAME,
+        "brick": brick_url,
+        "mode": o["mode"],
+        "link": o["link"] if o["mode"] == "hil" else ("none" if o["mode"] == "sim" else "on-brick"),
+        "period_ms": res["period_ms"],
+        "gains": gains.as_dict(),
+        "gains_used": "scaled" if o["scaled"] else "lqr",
+        "push_deg_per_s": float(o["push_deg_per_s"]) if res.get("pushed") else 0.0,
+        **{k: v for k, v in res.items() if k not in ("period_ms",)},
+        "files": {"csv": "nxtway.csv", "figures": files},
+    }
+    if o["sweep"]:
+        summary["sweep"] = sweep(brick_url, o)
+        summary["hil_limits_ms"] = {k: v["max_balancing_period_ms"] for k, v in summary["sweep"].items()}
+        if o["plots"]:
+            files.append(plot_sweep(out / "nxtway_sweep.png", summary["sweep"]).name)
+    summary["wall_seconds"] = time.perf_counter() - wall0
+    write_summary(out, summary)
+    rows = [
+        ("k_f (LQR)", ", ".join(f"{k:.4f}" for k in gains.k_f), "V/rad, V·s/rad"),
+        ("k_f θ̇ × 0.85", f"{gains.k_f_scaled[2]:.4f}", "V·s/rad"),
+        ("k_i", gains.k_i, "V/(rad·s)"),
+        ("mode / link / period", f"{summary['mode']} / {summary['link']} / {res['period_ms']:g}", "ms"),
+        ("balanced", summary["balanced"], ""),
+        ("max |pitch|", summary["max_abs_pitch_deg"], "°"),
+        ("tilt after push", summary.get("push_tilt_deg", math.nan), "°"),
+        ("wheel angle at the end", summary["wheel_final_deg"], "°"),
+        ("virtual / wall time", f"{summary['sim_seconds']:.1f} / {summary['wall_seconds']:.2f}", "s"),
+    ]
+    if o["mode"] == "hil":
+        rows.append(("round trips per period", summary["round_trips_per_period"], ""))
+        rows.append(("I/O time per period", summary.get("io_ms_per_period"), "ms"))
+    for link, lim in summary.get("hil_limits_ms", {}).items():
+        rows.append((f"longest balancing period, {link}", lim if lim is not None else "none", "ms"))
+    print_table(TITLE, rows)
+    return summary
+
+
+# -- figures --------------------------------------------------------------------------------------------------
+def plot_run(path: Path, rec: dict[str, np.ndarray], title: str) -> Path:
+    """Pitch, wheel angle and PWM against time, one panel each."""
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(rec["t_s"])
+    fig, axes = plt.subplots(3, 1, figsize=(7, 5.5), sharex=True)
+    axes[0].plot(t, rec["pitch_deg"], label="pitch ψ (plant)")
+    axes[0].plot(t, rec["pitch_est_deg"], label="ψ estimate", lw=0.8, alpha=0.8)
+    axes[0].set_ylabel("pitch [°]")
+    axes[1].plot(t, rec["wheel_angle_deg"], label="wheel θ (plant)")
+    axes[1].plot(t, rec["theta_est_deg"], label="θ estimate", lw=0.8, alpha=0.8)
+    axes[1].set_ylabel("wheel [°]")
+    axes[2].step(t, rec["pwm_l"], where="post", label="PWM left", lw=0.8)
+    axes[2].step(t, rec["pwm_r"], where="post", label="PWM right", lw=0.8, alpha=0.7)
+    axes[2].set_ylabel("PWM [%]")
+    axes[2].set_xlabel("time since balancing started [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7)
+    axes[0].set_title(title)
+    return plots._save(fig, path)
+
+
+def plot_sweep(path: Path, result: dict[str, Any]) -> Path:
+    """Max |pitch| against the loop period per link (fallen runs at 45°)."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for link, r in result.items():
+        p = [row["period_ms"] for row in r["runs"]]
+        m = [min(45.0, row["max_abs_pitch_deg"]) if row["balanced"] else 45.0 for row in r["runs"]]
+        ax.plot(p, m, "o-", label=f"{link} (limit {r['max_balancing_period_ms']} ms)")
+    ax.set_xlabel("PC loop period [ms]")
+    ax.set_ylabel("max |pitch| [°] (45 = fell)")
+    ax.set_xscale("log")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title("NXTway-GS balanced from the PC")
+    return plots._save(fig, path)
