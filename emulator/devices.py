@@ -8,7 +8,8 @@ bytes | None`` (None = NACK). :func:`make_device` builds one from the config.
 angle, distance) it takes a *source*: a number (constant), a callable ``f(t_s) -> value`` of the brick time
 in seconds, or a zero-argument callable ``f() -> value`` (e.g. reading plant state). :func:`make_device` also
 accepts a plant signal name (a key of ``world.observe()``, e.g. ``"m0_angle_deg"``); motor keys
-``m<port>_<attr>`` read the motor attribute directly, other keys call ``world.observe()`` per reading.
+``m<port>_<attr>`` read the motor attribute directly, plant keys ``p<i>_<key>`` call only that plant's
+``observe()``, any other key calls ``world.observe()`` at every reading.
 """
 
 from __future__ import annotations
@@ -315,6 +316,13 @@ def resolve_signal(world: Any, name: str) -> Callable[[], float]:
         motor = getattr(world, "motors", {}).get(port)
         if motor is not None and hasattr(motor, attr):
             return lambda: float(getattr(motor, attr))
+    plants = getattr(world, "plants", [])
+    if name.startswith("p") and "_" in name and name[1:name.index("_")].isdigit():
+        idx = int(name[1:name.index("_")])
+        key = name[name.index("_") + 1:]
+        obs = getattr(plants[idx], "observe", None) if idx < len(plants) else None
+        if obs is not None and key in obs():
+            return lambda: float(obs()[key])  # only that plant's observe(), not the whole world's
     keys = world.observe()
     if name not in keys:
         raise ValueError(f"sensor source {name!r} is not a plant signal; world.observe() has: {', '.join(keys)}")
