@@ -10,7 +10,7 @@ from emulator import VirtualBrick
 from emulator.command import CommandModule
 from nxt_proto import codec
 from nxt_proto.codec import REPLIES, REQUESTS
-from nxt_proto.commands import COMMANDS, BY_NAME
+from nxt_proto.commands import BY_NAME, COMMANDS
 from nxt_proto.fields import AsciiZ, natural_range
 
 RESERVED_DIRECT = [0x14, 0x15, 0x16, 0x17, 0x18] + list(range(0x22, 0x100))

@@ -22,13 +22,13 @@ from nxt_proto import codec
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def req(brick, name, link="usb", **fields):
+def req(brick, name, link="usb", /, **fields):
     """(status, raw reply) of one request."""
     reply = brick.handle(codec.encode_request(name, validate=False, **fields), link)
     return reply[2], reply
 
 
-def ok(brick, name, link="usb", **fields):
+def ok(brick, name, link="usb", /, **fields):
     reply = brick.handle(codec.encode_request(name, validate=False, **fields), link)
     assert reply[2] == 0, f"{name}: status 0x{reply[2]:02X}"
     return codec.decode_reply(reply, name)
@@ -391,7 +391,7 @@ def test_corrupt_and_temporary_files_are_ignored(tmp_path):
     with VirtualBrick(BrickConfig(flash_dir=str(tmp_path))) as b:
         upload(b, "good.txt", b"good")
         upload(b, "bad.txt", b"bad!")
-    bad = tmp_path / ("bad.txt".encode().hex() + ".nxf")
+    bad = tmp_path / (b"bad.txt".hex() + ".nxf")
     bad.write_bytes(bad.read_bytes()[:-1])  # torn
     (tmp_path / "6161.nxf.123.tmp").write_bytes(b"partial")
     (tmp_path / "README").write_text("not ours")

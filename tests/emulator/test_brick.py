@@ -1,0 +1,145 @@
+"""VirtualBrick: the contract (handle, tick, run_for, observe, realtime, disconnect, close) and determinism."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from emulator import BrickConfig, VirtualBrick
+from nxt_proto import codec
+from nxt_proto.commands import COMMANDS
+
+
+def _script(seed: int) -> list[bytes]:
+    """A mixed stream of telegrams (motors, sensors, files, I²C, errors) chosen by a seeded generator."""
+    rng = np.random.default_rng(seed)
+    out = [codec.encode_request("SetInputMode", port=3, sensor_type=0x0B, sensor_mode=0),
+           codec.encode_request("SetInputMode", port=2, sensor_type=5, sensor_mode=0x80),
+           codec.encode_request("OpenWrite", filename="a.bin", size_bytes=100)]
+    for i in range(300):
+        k = int(rng.integers(0, 8))
+        if k == 0:
+            out.append(codec.encode_request("SetOutputState", port=int(rng.integers(0, 3)),
+                                            power=int(rng.integers(-100, 101)), mode=7, regulation_mode=1,
+                                            turn_ratio=0, run_state=0x20, tacho_limit_deg=int(rng.integers(0, 720))))
+        elif k == 1:
+            out.append(codec.encode_request("GetOutputState", port=int(rng.integers(0, 3))))
+        elif k == 2:
+            out.append(codec.encode_request("GetInputValues", port=int(rng.integers(0, 4))))
+        elif k == 3:
+            out.append(codec.encode_request("LSWrite", port=3, rx_len=1, tx_data=b"\x02\x42"))
+        elif k == 4:
+            out.append(codec.encode_request("LSRead", port=3))
+        elif k == 5:
+            out.append(codec.encode_request("Write", handle=0, data=bytes([i % 256]) * 7))
+        elif k == 6:
+            out.append(codec.encode_request("GetBatteryLevel"))
+        else:
+            out.append(bytes(rng.integers(0, 256, size=int(rng.integers(1, 12)), dtype=np.uint8)))
+    return out
+
+
+def _run(seed: int, script: list[bytes]) -> list[bytes | None]:
+    b = VirtualBrick(seed=seed)
+    replies = []
+    for i, telegram in enumerate(script):
+        replies.append(b.handle(telegram))
+        b.run_for(1 + i % 7)
+    replies.append(repr(sorted(b.observe().items())).encode())
+    return replies
+
+
+def test_same_seed_same_reply_stream():
+    script = _script(7)
+    assert _run(3, script) == _run(3, script)
+
+
+def test_different_seed_changes_the_address():
+    a, b = VirtualBrick(seed=1), VirtualBrick(seed=2)
+    ga = a.handle(codec.encode_request("BTGetAddress"))
+    assert ga != b.handle(codec.encode_request("BTGetAddress"))
+
+
+def test_fuzz_never_raises_nor_counts_internal_errors():
+    b = VirtualBrick()
+    rng = np.random.default_rng(0)
+    keys = list(COMMANDS)
+    for _ in range(5000):
+        system, op = keys[int(rng.integers(0, len(keys)))]
+        ttype = int(rng.choice([0x00, 0x01, 0x80, 0x81])) if rng.random() < 0.1 else (0x01 if system else 0x00)
+        body = bytes(rng.integers(0, 256, size=int(rng.integers(0, 70)), dtype=np.uint8))
+        if op == 0x97:  # Boot would stop the brick answering
+            continue
+        b.handle(bytes((ttype, op)) + body, "usb" if rng.random() < 0.5 else "bluetooth")
+        b.tick()
+    assert b.stats["internal_errors"] == 0
+
+
+def test_tick_advances_time_and_physics():
+    b = VirtualBrick()
+    b.handle(codec.encode_request("SetOutputState", port=0, power=100, mode=1, regulation_mode=0, turn_ratio=0,
+                                  run_state=0x20, tacho_limit_deg=0))
+    b.tick()
+    assert b.now_ms == 1 and abs(b.world.t_s - 0.001) < 1e-12
+    b.run_for(499)
+    assert b.now_ms == 500
+    obs = b.observe()
+    assert obs["brick_ms"] == 500.0 and obs["m0_angle_deg"] > 50
+
+
+def test_realtime_paces_to_the_wall_clock():
+    b = VirtualBrick()
+    b.start_realtime()
+    try:
+        assert b.realtime
+        t0, ms0 = time.perf_counter(), b.now_ms
+        replies = []
+
+        def client():
+            for _ in range(50):
+                replies.append(b.handle(codec.encode_request("GetOutputState", port=0)))
+                time.sleep(0.002)
+
+        threads = [threading.Thread(target=client) for _ in range(3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        time.sleep(0.2)
+        elapsed_ms = (time.perf_counter() - t0) * 1000
+        advanced = b.now_ms - ms0
+        assert 0.7 * elapsed_ms < advanced <= elapsed_ms + 5
+        assert all(r is not None and r[2] == 0 for r in replies) and len(replies) == 150
+    finally:
+        b.stop_realtime()
+    assert not b.realtime
+    stopped = b.now_ms
+    time.sleep(0.05)
+    assert b.now_ms == stopped
+
+
+def test_on_disconnect_and_close_flush(tmp_path):
+    b = VirtualBrick(BrickConfig(flash_dir=str(tmp_path)))
+    h = codec.decode_reply(b.handle(codec.encode_request("OpenWriteData", filename="d.log", size_bytes=50)),
+                           "OpenWriteData").handle
+    b.handle(codec.encode_request("Write", handle=h, data=b"abc"))
+    b.on_disconnect("bluetooth")
+    assert b.loader.handles[h] is not None
+    b.on_disconnect("usb")
+    assert b.loader.handles[h] is None
+    b.close()
+    b2 = VirtualBrick(BrickConfig(flash_dir=str(tmp_path)))
+    assert bytes(b2.loader.store.get("d.log").data) == b"abc"
+
+
+def test_data_file_writes_are_persisted_within_a_second(tmp_path):
+    b = VirtualBrick(BrickConfig(flash_dir=str(tmp_path)))
+    h = codec.decode_reply(b.handle(codec.encode_request("OpenWriteData", filename="d.log", size_bytes=50)),
+                           "OpenWriteData").handle
+    b.handle(codec.encode_request("Write", handle=h, data=b"xyz"))
+    b.run_for(1001)
+    from emulator.flash import FlashStore
+
+    assert bytes(FlashStore(tmp_path).get("d.log").data) == b"xyz"

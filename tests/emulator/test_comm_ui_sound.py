@@ -1,0 +1,208 @@
+"""comm, ui, sound, display and IO maps (reference §2, §3)."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+
+from emulator import BrickConfig, VirtualBrick
+from emulator.display import SCREEN_OFFSET
+from nxt_proto import codec
+from nxt_proto.constants import ModuleId
+
+
+def req(brick, name, link="usb", /, **fields):
+    reply = brick.handle(codec.encode_request(name, validate=False, **fields), link)
+    return reply[2], reply
+
+
+def ok(brick, name, link="usb", /, **fields):
+    status, reply = req(brick, name, link, **fields)
+    assert status == 0, f"{name}: status 0x{status:02X}"
+    return codec.decode_reply(reply, name)
+
+
+@pytest.fixture
+def brick():
+    b = VirtualBrick()
+    yield b
+    b.close()
+
+
+# -- comm ---------------------------------------------------------------------------------------------------
+def test_firmware_version_bytes(brick):
+    assert brick.handle(b"\x01\x88") == b"\x02\x88\x00\x7c\x01\x1d\x01"
+
+
+def test_address_from_seed_and_config():
+    a, b, c = VirtualBrick(seed=1), VirtualBrick(seed=1), VirtualBrick(seed=2)
+    assert a.comm.bt_address == b.comm.bt_address != c.comm.bt_address
+    assert a.comm.bt_address.startswith("00:16:53:")
+    d = VirtualBrick(BrickConfig(bt_address="00:16:53:0a:0b:0c"))
+    assert ok(d, "BTGetAddress").address == bytes.fromhex("0016530a0b0c00")
+    assert d.comm.usb_serial == "0016530A0B0C"
+
+
+def test_device_info_and_rename(brick):
+    info = ok(brick, "GetDeviceInfo")
+    assert info.name == "NXT" and info.link_quality == [0, 0, 0, 0] and info.free_flash_bytes == 122_112
+    assert info.bt_address == ok(brick, "BTGetAddress").address
+    ok(brick, "SetBrickName", name="A" * 15)
+    assert ok(brick, "GetDeviceInfo").name == "A" * 15
+    raw = b"\x01\x98" + b"B" * 16  # no NUL: the first 15 are kept
+    assert brick.handle(raw)[2] == 0
+    assert ok(brick, "GetDeviceInfo").name == "B" * 15
+    brick.handle(b"\x01\x98" + "é!".encode("latin-1") + bytes(14))
+    assert ok(brick, "GetDeviceInfo").name == "?!"
+
+
+def test_bluetooth_tables(brick):
+    assert ok(brick, "BTGetContactCount").count == 0
+    assert ok(brick, "BTGetConnCount").count == 4
+    r = ok(brick, "BTGetConnName", index=3)
+    assert (r.device_type, r.name) == (0, "")
+    assert req(brick, "BTGetConnName", index=4)[0] == 0xC0
+    assert ok(brick, "BTGetContactName", index=29).name == ""
+    assert req(brick, "BTGetContactName", index=30)[0] == 0xC0
+
+
+def test_poll_limits(brick):
+    assert ok(brick, "PollCommandLength", buffer=0).length == 0
+    assert ok(brick, "PollCommand", buffer=0, count=57).count == 0
+    assert req(brick, "PollCommand", buffer=0, count=58)[1] == b"\x02\xa2\x8a" + bytes(2)
+    assert ok(brick, "PollCommand", "bluetooth", buffer=0, count=121).count == 0
+    assert req(brick, "PollCommand", "bluetooth", buffer=0, count=122)[0] == 0x8A
+    assert req(brick, "PollCommandLength", buffer=2)[0] == 0x8A
+
+
+def test_boot_over_usb_enters_samba(brick):
+    assert req(brick, "Boot", "bluetooth", magic="Let's dance: SAMBA")[0] == 0x8A
+    assert req(brick, "Boot", magic="Let's dance: SALSA")[0] == 0x8A
+    assert not brick.samba
+    assert ok(brick, "Boot", magic="Let's dance: SAMBA").answer == "Yes"
+    assert brick.samba
+    assert brick.handle(codec.encode_request("GetBatteryLevel")) is None
+    brick.leave_samba()
+    assert ok(brick, "GetBatteryLevel").voltage_mv > 0
+
+
+def test_factory_reset_usb_only(brick):
+    assert req(brick, "BluetoothFactoryReset")[1] == b"\x02\xa4\x00"
+    assert req(brick, "BluetoothFactoryReset", "bluetooth")[1] == b"\x02\xa4\x8a"
+
+
+# -- ui -----------------------------------------------------------------------------------------------------
+def test_battery_from_model(brick):
+    assert ok(brick, "GetBatteryLevel").voltage_mv == brick.world.battery.reported_mv()
+    b = VirtualBrick(BrickConfig(battery={"open_circuit_mv": 7200.0}))
+    assert abs(ok(b, "GetBatteryLevel").voltage_mv - 7200) < 100
+
+
+def test_keepalive_and_sleep(brick):
+    assert ok(brick, "KeepAlive").sleep_limit_ms == 600_000  # the factory setting: 10 minutes
+    ok(brick, "SetProperty", property=2, value=500)  # a short time-out keeps the test fast
+    ok(brick, "SetOutputState", port=0, power=60, mode=1, regulation_mode=0, turn_ratio=0, run_state=0x20,
+       tacho_limit_deg=0)
+    brick.run_for(499)
+    assert ok(brick, "KeepAlive").sleep_limit_ms == 500  # resets the timer at 499 ms
+    brick.run_for(499)
+    assert brick.power_offs == []
+    assert ok(brick, "GetOutputState", port=0).run_state == 0x20
+    brick.run_for(2)
+    assert brick.power_offs == [999]
+    assert ok(brick, "GetOutputState", port=0).run_state == 0
+    assert ok(brick, "GetBatteryLevel")  # still answering
+
+
+def test_sleep_never():
+    b = VirtualBrick(BrickConfig(sleep_minutes=0))
+    assert ok(b, "KeepAlive").sleep_limit_ms == 0
+    b.run_for(1000)
+    assert b.power_offs == []
+
+
+def test_properties(brick):
+    assert ok(brick, "GetProperty", property=1).value == b"\x04"
+    ok(brick, "SetProperty", property=1, value=2)
+    assert ok(brick, "GetProperty", property=1).value == b"\x02"
+    assert req(brick, "SetProperty", property=1, value=5)[0] == 0xC0
+    ok(brick, "SetProperty", property=2, value=120_000)
+    assert ok(brick, "GetProperty", property=2).value == struct.pack("<I", 120_000)
+    assert ok(brick, "KeepAlive").sleep_limit_ms == 120_000
+    ok(brick, "SetProperty", property=0, value=0)
+    assert ok(brick, "GetProperty", property=0).value == b"\x00"
+    assert brick.handle(b"\x00\x20\x03")[2] == 0xC0
+
+
+def test_button_state_not_implemented(brick):
+    assert brick.handle(b"\x00\x12") == b"\x02\x12\xbe"
+
+
+# -- sound --------------------------------------------------------------------------------------------------
+def test_tones_are_clamped_and_logged(brick):
+    for hz, ms in ((100, 5), (20_000, 100), (0, 50), (440, 0)):
+        ok(brick, "PlayTone", frequency_hz=hz, duration_ms=ms)
+    assert [e[1:] for e in brick.sound.log] == [("tone", 220, 10), ("tone", 14080, 100), ("silence", 0, 50),
+                                               ("tone", 440, 10)]
+
+
+def test_sound_files(brick):
+    assert req(brick, "PlaySoundFile", loop=0, filename="none.rso")[1] == b"\x02\x02\xc0"
+    h = ok(brick, "OpenWrite", filename="Beep.rso", size_bytes=2).handle
+    ok(brick, "Write", handle=h, data=b"\x01\x00")
+    ok(brick, "Close", handle=h)
+    brick.run_for(7)
+    ok(brick, "PlaySoundFile", loop=1, filename="beep.rso")
+    ok(brick, "StopSoundPlayback")
+    assert [e[:3] for e in brick.sound.log] == [(7, "file", "beep.rso"), (7, "stop", None)]
+
+
+# -- io maps ------------------------------------------------------------------------------------------------
+def test_module_search(brick):
+    r = ok(brick, "RequestFirstModule", pattern="*.mod")
+    names = [r.module_name]
+    assert req(brick, "RequestFirstModule", pattern="*.mod")[0] == 0x81  # one search at a time
+    while True:
+        status, raw = req(brick, "RequestNextModule", handle=r.handle)
+        if status:
+            assert status == 0x90
+            break
+        names.append(codec.decode_reply(raw, "RequestNextModule").module_name)
+    assert names[:3] == ["Command.mod", "Output.mod", "Input.mod"] and len(names) == 11
+    ok(brick, "CloseModuleHandle", handle=r.handle)
+    assert req(brick, "CloseModuleHandle", handle=r.handle)[0] == 0x88
+    d = ok(brick, "RequestFirstModule", pattern="Display.mod")
+    assert (d.module_id, d.iomap_size_bytes) == (ModuleId.DISPLAY, 1719)
+    ok(brick, "CloseModuleHandle", handle=d.handle)
+    assert req(brick, "RequestFirstModule", pattern="Nope.mod")[0] == 0x90
+    o = ok(brick, "RequestFirstModule", pattern="output.MOD")
+    assert o.iomap_size_bytes == 97
+
+
+def test_screen_is_blank_and_readable(brick):
+    got = b""
+    for off in range(0, 800, 50):
+        got += ok(brick, "ReadIOMap", module_id=ModuleId.DISPLAY, offset=SCREEN_OFFSET + off, count=50).data
+    assert got == bytes(800)
+    brick.display.set_pixel(3, 9)
+    r = ok(brick, "ReadIOMap", module_id=ModuleId.DISPLAY, offset=SCREEN_OFFSET + 100 + 3, count=1)
+    assert r.data == b"\x02"
+
+
+def test_iomap_limits(brick):
+    assert req(brick, "ReadIOMap", module_id=0x12345678, offset=0, count=1)[0] == 0x90
+    assert req(brick, "ReadIOMap", module_id=ModuleId.DISPLAY, offset=1719, count=1)[0] == 0x91
+    assert ok(brick, "ReadIOMap", module_id=ModuleId.DISPLAY, offset=0, count=200).count == 55
+    assert ok(brick, "ReadIOMap", "bluetooth", module_id=ModuleId.DISPLAY, offset=0, count=200).count == 119
+    assert ok(brick, "WriteIOMap", module_id=ModuleId.DISPLAY, offset=SCREEN_OFFSET, data=b"\xff\x0f").written == 2
+    assert brick.display.pixel(0, 0) and brick.display.pixel(1, 3) and not brick.display.pixel(1, 4)
+    assert req(brick, "WriteIOMap", module_id=ModuleId.DISPLAY, offset=1718, data=b"ab")[0] == 0x91
+
+
+def test_output_iomap_comes_from_output_module(brick):
+    ok(brick, "SetOutputState", port=1, power=70, mode=1, regulation_mode=0, turn_ratio=0, run_state=0x20,
+       tacho_limit_deg=0)
+    brick.run_for(200)
+    raw = ok(brick, "ReadIOMap", module_id=ModuleId.OUTPUT, offset=32, count=4).data
+    assert struct.unpack("<i", raw)[0] == ok(brick, "GetOutputState", port=1).tacho_count_deg != 0
