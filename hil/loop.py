@@ -84,7 +84,8 @@ class LoopTiming:
 
     @property
     def jitter_ms(self) -> np.ndarray:
-        return (self.started_s - self.scheduled_s) * 1e3
+        """Start delays, rounded to 1 ns: below that the difference is float noise of ``k·period``."""
+        return np.round((self.started_s - self.scheduled_s) * 1e3, 6) + 0.0
 
 
 @dataclass
@@ -162,6 +163,10 @@ class ControlLoop:
         eps = 1e-6
         while True:
             if self.duration_s is not None and next_s >= self.duration_s - eps:
+                # the last iteration owns its whole period: return at t0 + duration_s
+                rest = self.duration_s - (clock.monotonic() - t0)
+                if rest > 0:
+                    clock.sleep(rest)
                 break
             if self.max_iterations is not None and len(started) >= self.max_iterations:
                 break
