@@ -17,7 +17,7 @@ import struct
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
+from urllib.parse import parse_qsl, urlencode, urlsplit
 
 import numpy as np
 
@@ -63,7 +63,8 @@ def emu_url(url: str, *, link: str | None = None, seed: int | None = None) -> st
         q["link"] = link
     if seed is not None:
         q["seed"] = str(seed)
-    return urlunsplit((parts.scheme, parts.netloc, parts.path, urlencode(q), parts.fragment))
+    # urlunsplit would drop the "//" of an empty authority ("emu:?seed=1"), which is no longer a link URL.
+    return f"{url.split('?', 1)[0]}?{urlencode(q)}"
 
 
 def open_brick(url: str, *, link: str | None = None, seed: int | None = None,

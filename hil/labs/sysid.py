@@ -112,7 +112,11 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/sysid", **options:
             notes.append(note)
         n_settle = max(2, int(round(float(o["settle_s"]) / ts)))
         n_id = int(round(float(o["duration_s"]) / ts))
-        switch = max(float(o["switch_period_s"]), ts)
+        switch = float(o["switch_period_s"])
+        if switch < 4 * ts:
+            # A PRBS clocked at the sample rate of a slow link is noise the motor cannot follow.
+            notes.append(f"PRBS clock raised from {switch:g} s to {4 * ts:g} s (4 samples)")
+            switch = 4 * ts
         excitation = prbs(n_id, ts, switch_period_s=switch, amplitude=float(o["amplitude_percent"]), offset=u_op,
                           kind="mls", rng=o["seed"] if o["seed"] is not None else 0)
         n_pulse = int(round(float(o["pulse_s"]) / ts))
@@ -142,7 +146,7 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/sysid", **options:
     model = tfest(est, 2, 0, input_delay_s=math.nan if o["estimate_delay"] else None)
     fit_val = compare(val, model, initial_condition="estimate")
     fit_est = compare(est, model)
-    res = resid(val, model, initial_condition="estimate")
+    res = resid(val, model, max_lag=max(1, min(25, len(val) // 4)), initial_condition="estimate")
     num, den = model_dict(model)["num"], model_dict(model)["den"]
     dc_gain = float(num[-1] / den[-1])
     poles = np.asarray(control.poles(model))
