@@ -35,16 +35,20 @@ class Command:
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int | None]
     help: str = ""
+    #: the command's arguments go to it untouched (``args.argv``), e.g. ``emulate`` → emulator.serve.main
+    passthrough: bool = False
 
 
 _REGISTRY: dict[str, Command] = {}
 
 
 def register_command(name: str, add_arguments: Callable[[argparse.ArgumentParser], None],
-                     run: Callable[[argparse.Namespace], int | None], help: str = "") -> None:
+                     run: Callable[[argparse.Namespace], int | None], help: str = "",
+                     passthrough: bool = False) -> None:
     """Add (or replace) the subcommand ``name``: ``add_arguments(parser)`` declares its options (``--brick`` is
-    added for it), ``run(args)`` does the work and returns an exit code (None = 0)."""
-    _REGISTRY[name] = Command(name, add_arguments, run, help)
+    added for it), ``run(args)`` does the work and returns an exit code (None = 0).  ``passthrough=True`` hands
+    every argument after the name to ``run`` as ``args.argv`` unparsed."""
+    _REGISTRY[name] = Command(name, add_arguments, run, help, passthrough)
 
 
 # -- helpers -------------------------------------------------------------------------------------------------------
@@ -123,8 +127,7 @@ def _decode(args: argparse.Namespace) -> int:
 # -- emulate ----------------------------------------------------------------------------------------------------------
 
 def _emulate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("serve_args", nargs=argparse.REMAINDER, help="arguments for the emulator server "
-                                                                 "(see `nxt-hil emulate --help`)")
+    p.add_argument("argv", nargs="*", help="arguments for the emulator server (`nxt-hil emulate --help`)")
 
 
 def _emulate(args: argparse.Namespace) -> int | None:
@@ -134,7 +137,7 @@ def _emulate(args: argparse.Namespace) -> int | None:
         if exc.name not in ("emulator", "emulator.serve"):
             raise
         raise CliError("the emulator server (emulator.serve) is not available in this installation") from None
-    return serve.main(list(args.serve_args))
+    return serve.main(list(args.argv))
 
 
 # -- info / diag ------------------------------------------------------------------------------------------------
@@ -363,20 +366,23 @@ def _trace_args(p: argparse.ArgumentParser) -> None:
 
 
 def _reply_fields(data: bytes) -> tuple[int, dict[str, Any]] | None:
+    """(status, {field: value}) of a reply telegram; None if it names no known command."""
     from nxt_proto import codec
     from nxt_proto.commands import COMMANDS
+    from nxt_proto.status import NXTError, StatusError
 
     if len(data) < 3:
         return None
     cmd = COMMANDS.get((data[1] >= 0x80, data[1]))
     if cmd is None:
         return None
-    cls = codec.REPLIES[cmd]
     try:
-        msg = cls._from_tuple(cls._layout.decode(data, 3))  # type: ignore[attr-defined]
-    except Exception:
-        return data[2], {}
-    return data[2], dict(zip(cls._fields, msg))
+        msg = codec.decode_reply(data, cmd)
+    except StatusError as exc:
+        msg = exc.reply
+    except NXTError:
+        msg = None
+    return data[2], ({} if msg is None else msg._asdict())
 
 
 def _load_trace(path: str) -> list[dict[str, Any]]:
@@ -479,7 +485,8 @@ def _compare(expected: bytes | None, got: bytes | None, ignore: set[str]) -> lis
 # -- registry, parser, main ----------------------------------------------------------------------------------------
 
 register_command("decode", _decode_args, _decode, "describe telegrams given in hex")
-register_command("emulate", _emulate_args, _emulate, "serve a virtual brick (pty, TCP, nxt-server)")
+register_command("emulate", _emulate_args, _emulate, "serve a virtual brick (pty, TCP, nxt-server)",
+                 passthrough=True)
 register_command("info", lambda p: None, _info, "name, address, firmware, battery, free flash")
 register_command("files", _files_args, _files, "list, download, upload, delete files on the brick")
 register_command("motor", _motor_args, _motor, "run or turn a motor")
@@ -534,8 +541,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
+    passthrough = _REGISTRY.get(argv[0]) if argv else None
     try:
-        args = parser.parse_args(argv)
+        if passthrough is not None and passthrough.passthrough:
+            args = argparse.Namespace(command=argv[0], argv=argv[1:], brick=os.environ.get("NXT_BRICK", DEFAULT_BRICK),
+                                      _run=passthrough.run)
+        else:
+            args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse has printed its message
         return int(exc.code or 0)
     if _labs_error and args.command in ("lab", "demo"):

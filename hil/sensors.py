@@ -178,8 +178,8 @@ class UltrasonicSensor:
 
     Fewest round trips: the first read configures the port and puts the sensor in continuous mode (``02 41 02``)
     once; every read after that is LSWrite(``02 42``, rx 1), a wait of the expected bus time, LSGetStatus
-    (repeated while the bus answers 0x20 pending, ``poll_s`` apart on the transport clock) and LSRead.  :attr:`last_round_trips` and :attr:`round_trips`
-    count the request/reply transactions.
+    (repeated while the bus answers 0x20 pending, ``poll_s`` apart on the transport clock) and LSRead.
+    :attr:`last_round_trips` and :attr:`round_trips` count the request/reply transactions.
     """
 
     poll_s = 0.002

@@ -82,7 +82,7 @@ def test_handles_are_closed_even_when_a_transfer_fails(b):
     with pytest.raises(RuntimeError, match="aborted"):
         b.upload(_payload(500), "half.dat", progress=boom)
     # 16 handles in all (§4): if any leaked, twenty more transfers would exhaust them
-    for i in range(20):
+    for _ in range(20):
         assert b.download("big.dat") == _payload(500)
     assert "half.dat" not in {f.name for f in b.list_files()}  # a partial system file is discarded
 

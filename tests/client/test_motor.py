@@ -90,7 +90,7 @@ def test_exception_inside_the_session_stops_every_motor(new_brick):
         Motor(b, "C").run(-60, regulated=False)
         b.sleep(0.5)
         assert vb.observe()["m0_speed_deg_per_s"] > 300
-        1 / 0
+        raise ZeroDivisionError("a bug in the user's code")
     assert brick.closed
     vb.run_for(300)
     obs = vb.observe()

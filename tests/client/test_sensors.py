@@ -6,6 +6,7 @@ import pytest
 
 from emulator import BrickConfig
 from emulator.config import PortConfig
+from hil.motor import Motor
 from hil.sensors import (
     AngleSensor,
     HiTechnicGyro,
@@ -14,7 +15,6 @@ from hil.sensors import (
     TouchSensor,
     UltrasonicSensor,
 )
-from hil.motor import Motor
 from nxt_proto.constants import SensorType
 
 

@@ -1,0 +1,44 @@
+"""The nxt_hil pytest plugin: --nxt-brick, its fixtures, and emulator_only skipping (run in a subprocess)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+
+def _run_pytest(tmp_path, *args: str) -> subprocess.CompletedProcess:
+    (tmp_path / "test_sample.py").write_text(textwrap.dedent('''
+        import pytest
+
+        def test_url(nxt_brick_url):
+            print("URL", nxt_brick_url)
+
+        @pytest.mark.emulator_only
+        def test_needs_emulator(brick):
+            assert brick.get_firmware_version().firmware == (1, 29)
+
+        def test_transport(nxt_transport):
+            assert nxt_transport.request(bytes([0x00, 0x0D]))[:3] == bytes([0x02, 0x0D, 0x00])
+    '''))
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", str(tmp_path), *args],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+
+
+def test_plugin_fixtures_on_the_emulator(tmp_path):
+    res = _run_pytest(tmp_path)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "URL emu://" in res.stdout and "3 passed" in res.stdout
+
+
+def test_emulator_only_is_skipped_on_other_bricks(tmp_path):
+    res = _run_pytest(tmp_path, "--nxt-brick", "tcp://127.0.0.1:9", "-k", "url or emulator", "-rs")
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "URL tcp://127.0.0.1:9" in res.stdout and "1 passed, 1 skipped" in res.stdout
+    assert "emulator_only" in res.stdout
+
+
+def test_importing_the_plugin_is_cheap():
+    code = "import sys, hil.pytest_plugin; print(sorted(m for m in sys.modules if m.startswith(('hil', 'emulator'))))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60).stdout
+    assert out.strip() == "['hil', 'hil.pytest_plugin']"
