@@ -68,8 +68,9 @@ DEFAULTS: dict[str, Any] = {
     "settle_after_s": 2.5,  # residual sway is measured from here to the end of the move
     "q_x": 1e3,
     "q_v": 1.0,
-    "q_theta": 3e2,
-    "q_int": 1e2,
+    "q_theta": 1e3,
+    "q_int": 1e3,
+    "integrate_within_m": 0.05,
     "r": 1e-2,
     "seed": 0,
     "plots": True,
@@ -276,7 +277,8 @@ def move(rig: Rig, hand: Hand, model: CartModel, lqr, o: dict[str, Any], shaper=
         r = shape_reference(t, step_ref, shaper) if shaper else step_ref(t)
         e = (x + ell * th - r) if lqr.output == "load" else (x - r)
         pwm = rig.drive(-float(k @ np.array([x - r, v, th, thd, z])))
-        z += period * e
+        if abs(e) < float(o["integrate_within_m"]):  # conditional integration: no wind-up during the move
+            z += period * e
         rec.record(t_s=t, position_m=x, reference_m=r, angle_deg=angle, load_m=x + ell * math.sin(th),
                    pwm_percent=pwm)
         t = loop.wait()
