@@ -37,6 +37,8 @@ def _lab_args(p: argparse.ArgumentParser) -> None:
                    help="pid-observe on emu://: friction torque 3–5 s (0: none)")
     p.add_argument("--overshoot", type=float, default=None, metavar="PCT", help="model-pid: overshoot spec")
     p.add_argument("--settling", type=float, default=None, metavar="S", help="model-pid: 2 %% settling-time spec")
+    p.add_argument("--no-friction-compensation", action="store_true",
+                   help="model-pid: do not add the friction PWM measured by sysid")
     p.add_argument("--model-from", type=Path, default=None, metavar="JSON",
                    help="model-pid: use the model of a sysid summary.json instead of running sysid")
 
@@ -59,6 +61,8 @@ def _lab_options(args: argparse.Namespace) -> dict[str, Any]:
         opts["overshoot_percent"] = args.overshoot
     if args.settling is not None:
         opts["settling_time_s"] = args.settling
+    if args.no_friction_compensation:
+        opts["friction_compensation"] = False
     if args.model_from is not None:
         opts["model_from"] = args.model_from
     return opts
