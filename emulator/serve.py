@@ -30,6 +30,7 @@ import heapq
 import itertools
 import json
 import os
+import select
 import selectors
 import signal
 import socket
@@ -41,6 +42,7 @@ from collections.abc import Callable
 from typing import IO, Any
 
 from nxt_proto.framing import (
+    MAX_BT_REQUEST,
     BluetoothDecoder,
     CloseRequest,
     Garbage,
@@ -77,6 +79,10 @@ def parse_address(text: str, warn: IO[str] | None = None) -> tuple[str, int]:
     return host, number
 
 
+def _readable(sock: socket.socket) -> bool:
+    return bool(select.select([sock], [], [], 0)[0])
+
+
 class _Client:
     """One connected peer of an endpoint: its input splitter and pending output."""
 
@@ -88,7 +94,7 @@ class _Client:
         self.alive = True
         self.out = bytearray()
         self.last_due = 0.0  # keeps this client's requests and replies in order under the latency model
-        self.decoder = BluetoothDecoder(requests=True) if endpoint.framing == "bt" else None
+        self.decoder = BluetoothDecoder(MAX_BT_REQUEST, requests=True) if endpoint.framing == "bt" else None
         self.splitter = NxtServerSplitter() if endpoint.framing == "nxt" else None
 
     def read(self) -> bytes:
@@ -270,6 +276,8 @@ class Server:
                         os.read(self._wake_r, 4096)
                     elif kind == "listen":
                         self._accept(*data)
+                    elif kind == "refused":
+                        self._discard(data)
                     elif mask & selectors.EVENT_WRITE and data.alive:
                         self._flush(data)
                     if kind == "client" and mask & selectors.EVENT_READ and data.alive:
@@ -295,22 +303,52 @@ class Server:
         except (BlockingIOError, InterruptedError):
             return
         peer_text = f"{peer[0]}:{peer[1]}"
+        current = ep.client
+        while current is not None and current.alive and current.sock is not None and _readable(current.sock):
+            self._receive(current)  # the current client's input (and its EOF) comes first: it may have just left
         if ep.client is not None and ep.client.alive:
-            try:
-                sock.setblocking(True)
-                sock.settimeout(0.5)
-                sock.sendall(f"nxt-hil: the {ep.name} endpoint {ep.address} is busy serving {ep.client.peer}; "
-                             "a brick serves one client at a time\n".encode("ascii"))
-            except OSError:
-                pass
-            sock.close()
-            self._note(f"{ep.name}: refused {peer_text} (busy with {ep.client.peer})")
+            self._refuse(ep, sock, peer_text)
             return
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         client = _Client(ep, sock.fileno(), sock, peer_text)
         ep.client = client
         self._sel.register(sock, selectors.EVENT_READ, ("client", client))
+
+    def _refuse(self, ep: _Endpoint, sock: socket.socket, peer: str) -> None:
+        """Say why in one line, half-close, and discard what the peer still sends until it closes (closing at once
+        would reset the connection and could destroy the explanation before the peer reads it)."""
+        try:
+            sock.sendall(f"nxt-hil: the {ep.name} endpoint {ep.address} is busy serving {ep.client.peer}; "
+                         "a brick serves one client at a time\n".encode("ascii"))
+            sock.shutdown(socket.SHUT_WR)
+        except OSError:
+            sock.close()
+            return
+        sock.setblocking(False)
+        self._sel.register(sock, selectors.EVENT_READ, ("refused", sock))
+        self._schedule(time.monotonic() + 2.0, lambda: self._close_refused(sock))
+        self._note(f"{ep.name}: refused {peer} (busy with {ep.client.peer})")
+
+    def _close_refused(self, sock: socket.socket) -> None:
+        if sock.fileno() < 0:
+            return
+        if self._sel is not None:
+            try:
+                self._sel.unregister(sock)
+            except (KeyError, ValueError):
+                pass
+        sock.close()
+
+    def _discard(self, sock: socket.socket) -> None:
+        try:
+            data = sock.recv(_READ_CHUNK)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            self._close_refused(sock)
 
     def _drop(self, client: _Client, notify: bool = True) -> None:
         if not client.alive:
@@ -327,10 +365,17 @@ class Server:
         if ep.client is client:
             ep.client = None
         if notify and hasattr(self.brick, "on_disconnect"):
-            try:
-                self.brick.on_disconnect(ep.link)
-            except Exception as exc:
-                self._note(f"on_disconnect({ep.link!r}) raised {type(exc).__name__}: {exc}")
+            # telegrams already received are still handled (the brick got them) before it learns of the disconnect
+            if client.last_due > time.monotonic() and not self._stopping.is_set():
+                self._schedule(client.last_due, lambda: self._disconnected(ep.link))
+            else:
+                self._disconnected(ep.link)
+
+    def _disconnected(self, link: str) -> None:
+        try:
+            self.brick.on_disconnect(link)
+        except Exception as exc:
+            self._note(f"on_disconnect({link!r}) raised {type(exc).__name__}: {exc}")
 
     def _receive(self, client: _Client) -> None:
         try:
@@ -383,11 +428,9 @@ class Server:
         self._schedule(due, lambda: self._handle(client, telegram))
 
     def _handle(self, client: _Client, telegram: bytes) -> None:
-        if not client.alive:
-            return
         self._record("in", client.endpoint.name, telegram)
         reply = self.brick.handle(telegram, client.endpoint.link)
-        if not reply:
+        if not reply or not client.alive:
             return
         reply = bytes(reply)
         due = max(time.monotonic() + self.model.to_host_ms(len(reply)) / 1000.0, client.last_due)

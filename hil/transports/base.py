@@ -203,7 +203,13 @@ class Transport:
         except OSError as exc:
             if self._closed:
                 raise LinkClosed(f"{self.url} is closed", self.url) from exc
-            raise LinkClosed(f"{self.url}: link failed: {exc}", self.url) from exc
+            raise LinkClosed(f"{self.url}: link failed: {exc}{self._peer_said()}", self.url) from exc
+
+    def _peer_said(self) -> str:
+        """Text the peer sent before failing (our emulator explains a refused connection in one line)."""
+        text = getattr(self, "_recent", b"").decode("ascii", "replace")
+        at = text.find("nxt-hil")
+        return f": {text[at:].strip()!r}" if at >= 0 else ""
 
     def _check_open(self) -> None:
         if self._closed:
@@ -319,10 +325,7 @@ class FramedStreamTransport(Transport):
 
     def _eof(self) -> LinkClosed:
         """The peer closed; quote any text it sent (our emulator explains a refused connection this way)."""
-        text = self._recent.decode("ascii", "replace")
-        at = text.find("nxt-hil")
-        why = f": {text[at:].strip()!r}" if at >= 0 else ""
-        return LinkClosed(f"{self.url}: the other end closed the connection{why}", self.url)
+        return LinkClosed(f"{self.url}: the other end closed the connection{self._peer_said()}", self.url)
 
 
 class SocketStreamMixin:

@@ -65,10 +65,7 @@ class NxtServerTransport(SocketStreamMixin, Transport):
     def _eof(self):
         from ..errors import LinkClosed
 
-        text = self._recent.decode("ascii", "replace")
-        at = text.find("nxt-hil")
-        why = f": {text[at:].strip()!r}" if at >= 0 else ""
-        return LinkClosed(f"{self.url}: the server closed the connection{why}", self.url)
+        return LinkClosed(f"{self.url}: the server closed the connection{self._peer_said()}", self.url)
 
     def _write(self, telegram: bytes) -> None:
         self._drain()

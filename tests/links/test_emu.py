@@ -1,0 +1,85 @@
+"""emu://: the virtual clock moves by exactly the link model's latency; sleeping advances the brick."""
+
+from __future__ import annotations
+
+import pytest
+
+from emulator.linkmodel import LINK_MODELS
+from hil.errors import LinkTimeout
+from hil.transports import open_transport
+from nxt_proto import codec
+
+
+@pytest.mark.parametrize("model", ["none", "usb", "bluetooth"])
+def test_round_trip_in_brick_time_matches_the_model(brick, model):
+    with open_transport(f"emu://?link={model}", brick=brick) as t:
+        telegram = codec.GetInputValues(port=0).encode()
+        t0 = t.clock.monotonic()
+        reply = t.request(telegram)
+        elapsed_ms = (t.clock.monotonic() - t0) * 1000
+        expected = LINK_MODELS[model].to_brick_ms(len(telegram)) + LINK_MODELS[model].to_host_ms(len(reply))
+        assert elapsed_ms == pytest.approx(expected, abs=1e-6)
+
+
+def test_usb_and_bluetooth_differ_as_documented(brick):
+    times = {}
+    for model in ("usb", "bluetooth"):
+        with open_transport(f"emu://?link={model}", brick=brick) as t:
+            t0 = t.clock.monotonic()
+            for _ in range(10):
+                t.request(codec.GetInputValues(port=0).encode())
+            times[model] = (t.clock.monotonic() - t0) * 100  # ms per request
+    assert 2.0 < times["usb"] < 2.5  # 1 ms frame + one packet each way
+    assert 60.0 < times["bluetooth"] < 62.0  # ≥ 60 ms: two 30 ms turnarounds plus the bytes at 460.8 kbaud
+    assert brick.now_ms == pytest.approx(10 * (times["usb"] + times["bluetooth"]), abs=2)
+
+
+def test_sleep_accumulates_fractional_ms(brick):
+    with open_transport("emu://", brick=brick) as t:
+        start = brick.now_ms
+        for _ in range(10):
+            t.clock.sleep(0.0003)
+        assert brick.now_ms == start + 3  # 3.0 ms carried over ten 0.3 ms waits
+        assert t.clock.monotonic() == pytest.approx((start + 3) / 1000)
+        t.clock.sleep(0.25)
+        assert brick.now_ms == start + 253
+
+
+def test_query_parameters_make_the_brick(tmp_path):
+    with open_transport("emu://?seed=7&link=bluetooth") as t:
+        assert t.link == "bluetooth" and t.max_read == 118 and t.model.name == "bluetooth"
+        assert codec.decode_reply(t.request(b"\x01\x88"), "GetFirmwareVersion").firmware_minor == 29
+        same = codec.decode_reply(t.request(b"\x01\x9b"), "GetDeviceInfo").bt_address
+    with open_transport("emu://", seed=7) as t:
+        assert t.link == "emu" and t.max_read == 58
+        assert codec.decode_reply(t.request(b"\x01\x9b"), "GetDeviceInfo").bt_address == same
+    config = tmp_path / "brick.toml"
+    config.write_text('name = "Robby"\n')
+    with open_transport(f"emu://?config={config}") as t:
+        assert codec.decode_reply(t.request(b"\x01\x9b"), "GetDeviceInfo").name == "Robby"
+
+
+def test_realtime_clock(brick):
+    with open_transport("emu://?clock=realtime&link=usb", brick=brick) as t:
+        assert brick.realtime
+        assert t.request(b"\x01\x88")[:2] == b"\x02\x88"
+        before = brick.now_ms
+        t.clock.sleep(0.05)
+        assert brick.now_ms >= before + 30  # paced to the wall clock by the brick's own thread
+    assert not brick.realtime
+
+
+def test_no_reply_waits_out_the_timeout_in_brick_time(brick):
+    class Mute:
+        now_ms = 0
+
+        def handle(self, telegram, link):
+            return None
+
+        def run_for(self, ms):
+            self.now_ms += ms
+
+    mute = Mute()
+    with open_transport("emu://", brick=mute) as t, pytest.raises(LinkTimeout, match="after 0.250 s"):
+        t.request(b"\x01\x88", timeout_s=0.25)
+    assert mute.now_ms == 250

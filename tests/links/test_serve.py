@@ -1,0 +1,174 @@
+"""emulator.serve: one client per endpoint, bad input, vanishing clients, latency, the command line."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from links_helpers import Wrapped
+
+from emulator.serve import Server, main, parse_address
+from hil.errors import LinkClosed
+from hil.transports import open_transport
+from nxt_proto import codec
+from nxt_proto.framing import bt_frame
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _fw(t) -> int:
+    return codec.decode_reply(t.request(b"\x01\x88", timeout_s=2.0), "GetFirmwareVersion").firmware_minor
+
+
+def _wait_for(predicate, timeout_s: float = 5.0, what: str = "condition"):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.01)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+@pytest.mark.parametrize("kind,scheme", [("tcp", "tcp"), ("nxt_server", "nxt-server")])
+def test_second_client_is_refused_clearly(brick, kind, scheme):
+    with Server(brick, **{kind: ("127.0.0.1", 0)}) as server:
+        url = f"{scheme}://{server.endpoints[kind]}"
+        with open_transport(url) as first:
+            assert _fw(first) == 29
+            if scheme == "tcp":
+                second = open_transport(url)
+                with pytest.raises(LinkClosed, match="busy serving .* one client at a time"):
+                    second.request(b"\x01\x88", timeout_s=2.0)
+                second.close()
+            else:
+                with pytest.raises(Exception, match="busy|closed"):
+                    open_transport(url)
+            assert _fw(first) == 29  # the first client is undisturbed
+        with open_transport(url) as third:  # free again once the first left
+            assert _fw(third) == 29
+
+
+@pytest.mark.parametrize("kind", ["tcp", "nxt_server"])
+def test_client_vanishing_mid_transfer_then_next_served(brick, kind):
+    wrapped = Wrapped(brick)
+    with Server(wrapped, **{kind: ("127.0.0.1", 0)}) as server:
+        host, port = server.address(kind)
+        raw = socket.create_connection((host, port), timeout=5)
+        raw.sendall(bt_frame(b"\x01\x88")[:3] if kind == "tcp" else b"\x01\x80abc")  # half a telegram
+        raw.close()
+        expected = "bluetooth" if kind == "tcp" else "usb"
+        _wait_for(lambda: wrapped.disconnects, what="on_disconnect")
+        assert wrapped.disconnects == [expected]
+        scheme = "tcp" if kind == "tcp" else "nxt-server"
+        with open_transport(f"{scheme}://{host}:{port}") as t:
+            assert _fw(t) == 29
+        _wait_for(lambda: len(wrapped.disconnects) == 2, what="second on_disconnect")
+
+
+def test_bad_input_never_takes_the_server_down(brick):
+    with Server(brick, tcp=("127.0.0.1", 0), nxt_server=("127.0.0.1", 0), pty=True) as server:
+        for kind in ("tcp", "nxt_server"):
+            raw = socket.create_connection(server.address(kind), timeout=5)
+            raw.sendall(bytes(range(256)) + b"\xff\xff" + b"\x02\x00\x02\x88" + b"\x03\x00\x00\xff\x00")
+            raw.close()
+        fd = os.open(server.endpoints["pty"], os.O_RDWR | os.O_NOCTTY)
+        os.write(fd, b"\x00\x00\xff\xff\xff" + bt_frame(b"\x05\x99"))
+        os.close(fd)
+        for url in (f"tcp://{server.endpoints['tcp']}", f"nxt-server://{server.endpoints['nxt_server']}",
+                    f"serial://{server.endpoints['pty']}"):
+            with open_transport(url) as t:
+                assert _fw(t) == 29
+
+
+def test_pty_survives_client_close_and_reopen(brick):
+    with Server(brick, pty=True) as server:
+        url = f"serial://{server.endpoints['pty']}"
+        for _ in range(3):
+            with open_transport(url) as t:
+                assert _fw(t) == 29
+
+
+def test_replies_are_held_back_by_the_link_model_without_blocking_others(brick):
+    with Server(brick, tcp=("127.0.0.1", 0), nxt_server=("127.0.0.1", 0), link="bluetooth") as server:
+        slow = open_transport(f"tcp://{server.endpoints['tcp']}")
+        other = open_transport(f"nxt-server://{server.endpoints['nxt_server']}")
+        assert other.link == "bluetooth"
+        t0 = time.monotonic()
+        slow.request(b"\x01\x88")
+        assert time.monotonic() - t0 >= 0.060  # two 30 ms turnarounds
+        slow.close()
+        other.close()
+
+
+def test_parse_address(capsys):
+    assert parse_address("5555") == ("127.0.0.1", 5555)
+    assert parse_address(":0") == ("127.0.0.1", 0)
+    assert parse_address("[::1]:7") == ("::1", 7)
+    assert parse_address("0.0.0.0:2727", sys.stderr) == ("0.0.0.0", 2727)
+    assert "warning" in capsys.readouterr().err
+    with pytest.raises(ValueError):
+        parse_address("host:port")
+
+
+def test_main_in_process_stops_on_signal(tmp_path, monkeypatch):
+    """main() itself: serve, write the ready file, stop on SIGTERM (sent from a helper thread)."""
+    import threading
+
+    ready = tmp_path / "ready.json"
+
+    def stopper():
+        _wait_for(ready.exists, 10, "ready file")
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    th = threading.Thread(target=stopper)
+    th.start()
+    assert main(["--tcp", "127.0.0.1:0", "--ready-file", str(ready), "--flash", str(tmp_path / "flash")]) == 0
+    th.join(5)
+    assert set(json.loads(ready.read_text())) == {"tcp"}
+
+
+def test_command_line_ready_file_and_trace(tmp_path):
+    ready, trace = tmp_path / "ready.json", tmp_path / "trace.jsonl"
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "emulator.serve", "--pty", "--tcp", "127.0.0.1:0", "--nxt-server", "127.0.0.1:0",
+         "--ready-file", str(ready), "--trace", str(trace), "--seed", "3", "--link", "usb"],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 20
+        while not ready.exists():
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "the emulator did not write its ready file within 20 s"
+            time.sleep(0.02)
+        endpoints = json.loads(ready.read_text())
+        assert set(endpoints) == {"pty", "tcp", "nxt_server"}
+        assert endpoints["pty"].startswith("/dev/")
+        host, port = endpoints["tcp"].rsplit(":", 1)
+        assert host == "127.0.0.1" and int(port) > 0
+        with open_transport(f"tcp://{endpoints['tcp']}") as t:
+            assert _fw(t) == 29
+            t.send(codec.PlayTone(frequency_hz=440, duration_ms=10).encode(reply=False))
+        with open_transport(f"nxt-server://{endpoints['nxt_server']}") as t:
+            assert t.link == "usb" and _fw(t) == 29
+        with open_transport(f"serial://{endpoints['pty']}") as t:
+            assert _fw(t) == 29
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err.decode()
+    lines = [json.loads(line) for line in trace.read_text().splitlines()]
+    assert {"t_ms", "dir", "endpoint", "hex"} <= set(lines[0])
+    seen = [(e["endpoint"], e["dir"], e["hex"]) for e in lines]
+    for endpoint in ("tcp", "nxt_server", "pty"):
+        assert (endpoint, "in", "0188") in seen
+        assert (endpoint, "out", "0288007c011d01") in seen
+    assert ("tcp", "in", "8003b801" + "0a00") in seen  # the no-reply PlayTone, and no "out" for it
+    assert all(isinstance(e["t_ms"], (int, float)) for e in lines)
