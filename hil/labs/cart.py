@@ -295,7 +295,9 @@ def move(rig: Rig, hand: Hand, model: CartModel, lqr, o: dict[str, Any], shaper=
 
 def run(brick_url: str = "emu://", out_dir: Path | str = "out/cart", **options: Any) -> dict[str, Any]:
     """Run the lab; writes ``summary.json``, CSVs and figures to ``out_dir``."""
-    o = {**DEFAULTS, **{k: v for k, v in options.items() if v is not None}}
+    short = bool(options.pop("short", False))
+    o = {**DEFAULTS, **({"move_s": 4.5, "swing_s": 5.0} if short else {}),
+         **{k: v for k, v in options.items() if v is not None}}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
@@ -402,3 +404,34 @@ def plot_moves(path: Path, moves: dict[str, dict[str, Any]], target_m: float) ->
         ax.legend(fontsize=7, loc="upper right")
     axes[0].set_title(f"Cart move of {target_m:g} m: naive vs sway-minimising")
     return plots._save(fig, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.labs.cart [--link usb] [--move 0.3]`` (the ``lab cart`` flags)."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="nxt-hil lab cart", description=TITLE)
+    p.add_argument("--brick", default="emu://")
+    p.add_argument("--out", type=Path, default=Path("out/cart"))
+    add_arguments(p)
+    args = p.parse_args(argv)
+    run(args.brick, args.out, **options_from(args))
+    return 0
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None)
+    p.add_argument("--period-ms", type=float, default=None)
+    p.add_argument("--move", type=float, default=None, metavar="M", help="cart move [m]")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="length of each move [s]")
+    p.add_argument("--q-theta", type=float, default=None, help="LQR sway weight [1/rad²]")
+    p.add_argument("--seed", type=int, default=None)
+
+
+def options_from(args) -> dict[str, Any]:
+    return {"link": args.link, "period_ms": args.period_ms, "move_m": args.move, "move_s": args.duration,
+            "q_theta": args.q_theta, "seed": args.seed}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -351,17 +351,24 @@ def sweep(brick_url: str, o: dict[str, Any]) -> dict[str, Any]:
     for link in o["sweep_links"]:
         rows = []
         best = None
+        io_ms = 0.0
+        fails = 0
         for period in o["sweep_periods_ms"]:
+            if period < io_ms:  # the I/O alone is longer: the loop would run at the I/O's pace, as already tried
+                continue
             oo = {**o, "mode": "hil", "link": link, "period_ms": period, "duration_s": float(o["sweep_duration_s"]),
                   "push_at_s": min(float(o["push_at_s"]), 0.4 * float(o["sweep_duration_s"]))}
             r = _one(brick_url, oo)
             rows.append({"period_ms": period, "balanced": r["balanced"], "max_abs_pitch_deg": r["max_abs_pitch_deg"],
                          "io_ms_per_period": r.get("io_ms_per_period"), "overruns": r.get("overruns"),
                          "achieved_period_ms": r.get("achieved_period_ms"), "sim_seconds": r["sim_seconds"]})
+            io_ms = max(io_ms, float(r.get("io_ms_per_period") or 0.0))
             if r["balanced"]:
-                best = period
-            elif best is not None and period > 2 * best:
-                break
+                best, fails = period, 0
+            else:
+                fails += 1
+                if fails >= 3:
+                    break
         out[link] = {"max_balancing_period_ms": best, "runs": rows,
                      "io_ms_per_period": rows[0]["io_ms_per_period"] if rows else None}
     return out
@@ -369,7 +376,8 @@ def sweep(brick_url: str, o: dict[str, Any]) -> dict[str, Any]:
 
 def run(brick_url: str = "emu://", out_dir: Path | str = "out/nxtway", **options: Any) -> dict[str, Any]:
     """Run the lab; writes ``summary.json``, ``nxtway.csv`` and ``nxtway.png`` to ``out_dir``."""
-    o = {**DEFAULTS, **{k: v for k, v in options.items() if v is not None}}
+    short = bool(options.pop("short", False))
+    o = {**DEFAULTS, **({"duration_s": 10.0} if short else {}), **{k: v for k, v in options.items() if v is not None}}
     if o["mode"] not in ("on-brick", "hil", "sim"):
         raise ValueError(f"nxtway: mode={o['mode']!r}; on-brick, hil or sim")
     out = Path(out_dir)
@@ -463,3 +471,46 @@ def plot_sweep(path: Path, result: dict[str, Any]) -> Path:
     ax.legend()
     ax.set_title("NXTway-GS balanced from the PC")
     return plots._save(fig, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.labs.nxtway --mode hil --link usb --period-ms 10 [--sweep]`` (the ``lab nxtway`` flags)."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="nxt-hil lab nxtway", description=TITLE)
+    p.add_argument("--brick", default="emu://")
+    p.add_argument("--out", type=Path, default=Path("out/nxtway"))
+    add_arguments(p)
+    args = p.parse_args(argv)
+    run(args.brick, args.out, **options_from(args))
+    return 0
+
+
+def add_arguments(p) -> None:
+    """The lab's own flags (for ``nxt-hil lab nxtway``)."""
+    p.add_argument("--mode", choices=("on-brick", "hil", "sim"), default=None)
+    p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None)
+    p.add_argument("--period-ms", type=float, default=None)
+    p.add_argument("--duration", type=float, default=None, metavar="S")
+    p.add_argument("--push", action=argparse_bool(), default=None, help="--push / --no-push")
+    p.add_argument("--push-rate", type=float, default=None, metavar="DEG_PER_S")
+    p.add_argument("--sweep", action="store_true", default=None)
+    p.add_argument("--pure-lqr", action="store_true", default=None, help="θ̇ gain without the 0.85")
+    p.add_argument("--delay-ms", type=float, default=None, help="sim mode: pure delay")
+    p.add_argument("--seed", type=int, default=None)
+
+
+def argparse_bool():
+    import argparse
+
+    return argparse.BooleanOptionalAction
+
+
+def options_from(args) -> dict[str, Any]:
+    return {"mode": args.mode, "link": args.link, "period_ms": args.period_ms, "duration_s": args.duration,
+            "push": args.push, "push_deg_per_s": args.push_rate, "sweep": args.sweep, "delay_ms": args.delay_ms,
+            "scaled": False if args.pure_lqr else None, "seed": args.seed}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
