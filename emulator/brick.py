@@ -28,8 +28,11 @@ from .command import CommandModule, Context
 from .config import BrickConfig, build_world
 from .display import Display
 from .flash import FlashStore
+from .input import Input
 from .iomap import IOMap
 from .loader import Loader
+from .lowspeed import LowSpeed
+from .output import Output
 from .program import RXE_PLACEHOLDER, Program, resolve_factory
 from .sound import Sound
 from .ui import Ui
@@ -51,18 +54,6 @@ def _construct(cls, available: dict[str, Any]):
                 inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD):
             raise TypeError(f"cannot build {cls.__name__}: no value for its parameter {name!r}")
     return cls(**kwargs)
-
-
-def _load_io_modules():
-    """The Output/Input/LowSpeed classes (emulator.output/input/lowspeed), or the minimal stand-ins."""
-    classes = []
-    for mod_name, cls_name in (("output", "Output"), ("input", "Input"), ("lowspeed", "LowSpeed")):
-        try:
-            module = __import__(f"emulator.{mod_name}", fromlist=[cls_name])
-            classes.append(getattr(module, cls_name))
-        except (ImportError, AttributeError):
-            classes.append(_STANDINS[cls_name])
-    return classes
 
 
 class VirtualBrick:
@@ -88,12 +79,11 @@ class VirtualBrick:
 
         available = {"world": self.world, "rng": self.rng, "brick": self, "config": self.config,
                      "devices": self.world.devices, "motors": self.world.motors, "battery": self.world.battery}
-        output_cls, input_cls, lowspeed_cls = _load_io_modules()
-        self.output = _construct(output_cls, available)
-        self.input = _construct(input_cls, available)
+        self.output = _construct(Output, available)
+        self.input = _construct(Input, available)
         available["input"] = self.input
         available["input_module"] = self.input
-        self.lowspeed = _construct(lowspeed_cls, available)
+        self.lowspeed = _construct(LowSpeed, available)
         self.loader = Loader(FlashStore(self.config.flash_dir))
         progs = {name: resolve_factory(spec) for name, spec in self.config.programs.items()}
         progs.update(programs or {})
@@ -230,97 +220,3 @@ class VirtualBrick:
 
     def __repr__(self) -> str:
         return f"<VirtualBrick {self.comm.name!r} {self.comm.bt_address} t={self.now_ms} ms>"
-
-
-# -- stand-ins until emulator.output / input / lowspeed land (removed when they do) ---------------------------
-class _StandInOutput:
-    """Echoes SetOutputState; counters stay 0.  Only used when emulator.output is missing."""
-
-    def __init__(self, world) -> None:
-        self.world = world
-        self.state = {p: (0, 0, 0, 0, 0, 0) for p in (0, 1, 2)}
-
-    def tick(self, now_ms: int) -> None:
-        pass
-
-    def reset_all(self) -> None:
-        self.state = {p: (0, 0, 0, 0, 0, 0) for p in (0, 1, 2)}
-
-    def SetOutputState(self, msg, ctx):
-        ports = (0, 1, 2) if msg.port == 0xFF else (msg.port,)
-        if any(p not in self.state for p in ports):
-            return 0xC0
-        for p in ports:
-            self.state[p] = (msg.power, msg.mode, msg.regulation_mode, msg.turn_ratio, msg.run_state,
-                             msg.tacho_limit_deg)
-        return None
-
-    def GetOutputState(self, msg, ctx):
-        from nxt_proto import codec
-
-        if msg.port not in self.state:
-            return 0xC0
-        return codec.GetOutputStateReply(msg.port, *self.state[msg.port], 0, 0, 0)
-
-    def ResetMotorPosition(self, msg, ctx):
-        return 0xC0 if msg.port > 2 else None
-
-    def UpdateResetCount(self, msg, ctx):
-        return 0xC0 if msg.port > 2 else None
-
-
-class _StandInInput:
-    """Every port reads as unconnected (raw 1023).  Only used when emulator.input is missing."""
-
-    def __init__(self, world) -> None:
-        self.world = world
-        self.types = [(0, 0)] * 4
-
-    def tick(self, now_ms: int) -> None:
-        pass
-
-    def reset_all(self) -> None:
-        self.types = [(0, 0)] * 4
-
-    def SetInputMode(self, msg, ctx):
-        if msg.port > 3:
-            return 0xC0
-        self.types[msg.port] = (msg.sensor_type, msg.sensor_mode)
-        return None
-
-    def GetInputValues(self, msg, ctx):
-        from nxt_proto import codec
-
-        if msg.port > 3:
-            return 0xC0
-        t, m = self.types[msg.port]
-        return codec.GetInputValuesReply(msg.port, 1, 0, t, m, 1023, 1023, 1023, 0)
-
-    def ResetInputScaledValue(self, msg, ctx):
-        return 0xC0 if msg.port > 3 else None
-
-
-class _StandInLowSpeed:
-    """No I²C devices.  Only used when emulator.lowspeed is missing."""
-
-    def __init__(self, world) -> None:
-        self.world = world
-
-    def tick(self, now_ms: int) -> None:
-        pass
-
-    def LSGetStatus(self, msg, ctx):
-        return (0xC0, None) if msg.port > 3 else 0xE0
-
-    def LSWrite(self, msg, ctx):
-        if msg.port > 3:
-            return 0xC0
-        if msg.tx_len > 16 or msg.rx_len > 16:
-            return 0xED
-        return 0xE0
-
-    def LSRead(self, msg, ctx):
-        return 0xC0 if msg.port > 3 else 0xE0
-
-
-_STANDINS = {"Output": _StandInOutput, "Input": _StandInInput, "LowSpeed": _StandInLowSpeed}

@@ -304,19 +304,14 @@ def build_world(config: BrickConfig, rng):
         plants.append(FreeMotors(free))
     world = World(battery, plants)
     world.plant = plants[0] if config.plant != "motors" else None  # type: ignore[attr-defined]
-    try:
-        from emulator.devices import make_device
-    except ImportError:  # the devices module has not landed: empty ports
-        make_device = None
+    from emulator.devices import make_device
+
     for label in (1, 2, 3, 4):
         pc = config.sensors.get(label, PortConfig("none"))
-        device = None
-        if make_device is not None:
-            try:
-                device = make_device(pc.kind, dict(pc.params), world, rng)
-            except (TypeError, ValueError) as exc:
-                raise ConfigError(f"sensors.{label}: {exc}") from None
-        world.devices[label - 1] = device
+        try:
+            world.devices[label - 1] = make_device(pc.kind, dict(pc.params), world, rng)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"sensors.{label}: {exc}") from None
     by_port: dict[int, list] = {}
     for ev in config.events:
         by_port.setdefault(ev.port, []).append((ev.t_s, ev.until_s, ev.torque_nm, ev.kind))
