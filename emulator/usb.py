@@ -6,7 +6,10 @@ bulk OUT and 0x82 bulk IN of 64 bytes; no manufacturer or product string, and a 
 brick's Bluetooth address as 12 hex digits (read through GET_DESCRIPTOR, so ``dev.serial_number`` works).
 
 A bulk write is one telegram per 64-byte packet, handed to ``brick.handle(telegram, "usb")``; the reply is queued as
-64-byte packets for bulk reads, which time out like libusb's (``usb.core.USBTimeoutError``, errno ETIMEDOUT).
+64-byte packets for bulk reads, which time out like libusb's (``usb.core.USBTimeoutError``, errno ETIMEDOUT).  The
+``usb`` link model's delays (emulator.linkmodel) are applied in real time: a write returns after the to-brick delay
+and the reply becomes readable after the to-host delay, so host code polling the brick (nxt-python's I²C status
+loop) sees realistic timing.  ``link="none"`` removes them.
 
 - ``backend_for(brick)`` — an explicit backend: ``usb.core.find(backend=backend_for(b), idVendor=0x0694)`` or
   ``open_transport("usb://", backend=...)``.
@@ -38,6 +41,8 @@ import usb.util
 
 from nxt_proto.constants import MAX_TELEGRAM_USB, USB_EP_IN, USB_EP_OUT, USB_PRODUCT_ID, USB_VENDOR_ID
 from nxt_proto.framing import usb_packets
+
+from .linkmodel import LinkModel, get_link_model
 
 __all__ = ["VirtualUsbBackend", "VirtualUsbDevice", "backend_for", "plug", "DEVICE_DESCRIPTOR"]
 
@@ -80,15 +85,16 @@ def _usb_error(message: str, code: int) -> usb.core.USBError:
 class VirtualUsbDevice:
     """One virtual brick on the virtual bus: its pipe state and the queue of reply packets for the IN endpoint."""
 
-    def __init__(self, brick, serial: str | None = None):
+    def __init__(self, brick, serial: str | None = None, link: str | LinkModel = "usb"):
         self.brick = brick
+        self.model = link if isinstance(link, LinkModel) else get_link_model(link)
         self.bus = _BUS
         self.address = next(_ADDRESSES)
         self.configuration = 0
         self.claimed: set[int] = set()
         self.plugged = True
         self._serial = serial
-        self._in: deque[bytes] = deque()
+        self._in: deque[tuple[float, bytes]] = deque()  # (time.monotonic() when readable, packet)
         self._ready = threading.Condition()
 
     @property
@@ -114,24 +120,39 @@ class VirtualUsbDevice:
     def write(self, data: bytes) -> int:
         self.check()
         for packet in usb_packets(data):
-            # the firmware takes each 64-byte packet as one telegram (reference §1)
+            # the firmware takes each 64-byte packet as one telegram (reference §1); the write completes once the
+            # link model's to-brick delay has passed, as a bulk OUT transfer waits for its frame
+            delay = self.model.to_brick_ms(len(packet)) / 1000.0
+            if delay:
+                time.sleep(delay)
             reply = self.brick.handle(bytes(packet), "usb")
             if reply:
+                due = time.monotonic() + self.model.to_host_ms(len(reply)) / 1000.0
                 with self._ready:
-                    self._in.extend(usb_packets(bytes(reply)))
+                    self._in.extend((due, p) for p in usb_packets(bytes(reply)))
                     self._ready.notify_all()
         return len(data)
+
+    def inject(self, packet: bytes) -> None:
+        """Queue a packet on the IN pipe as if the brick had sent it (tests: noise, late replies)."""
+        with self._ready:
+            self._in.append((0.0, bytes(packet)))
+            self._ready.notify_all()
 
     def read(self, timeout_ms: int) -> bytes:
         deadline = None if timeout_ms == 0 else time.monotonic() + timeout_ms / 1000.0  # 0 = forever, as libusb
         with self._ready:
-            while not self._in:
+            while True:
                 self.check()
-                remaining = None if deadline is None else deadline - time.monotonic()
-                if remaining is not None and remaining <= 0:
+                now = time.monotonic()
+                if self._in and self._in[0][0] <= now:
+                    return self._in.popleft()[1]
+                wake = self._in[0][0] if self._in else None
+                if deadline is not None and (wake is None or deadline < wake):
+                    wake = deadline
+                if deadline is not None and now >= deadline:
                     raise usb.core.USBTimeoutError("Operation timed out", -7, errno.ETIMEDOUT)
-                self._ready.wait(remaining)
-            return self._in.popleft()
+                self._ready.wait(None if wake is None else wake - now)
 
     def unplug(self) -> None:
         self.plugged = False
@@ -348,9 +369,10 @@ class VirtualUsbBackend(usb.backend.IBackend):
             return self.fallback.attach_kernel_driver(dev_handle, intf)
 
 
-def backend_for(brick, serial: str | None = None) -> VirtualUsbBackend:
-    """A backend on which exactly this brick is plugged (``serial`` overrides the address asked of the brick)."""
-    return VirtualUsbBackend([VirtualUsbDevice(brick, serial)])
+def backend_for(brick, serial: str | None = None, link: str | LinkModel = "usb") -> VirtualUsbBackend:
+    """A backend on which exactly this brick is plugged (``serial`` overrides the address asked of the brick;
+    ``link`` is the latency model applied in real time, "none" for none)."""
+    return VirtualUsbBackend([VirtualUsbDevice(brick, serial, link)])
 
 
 # -- plug(): pyusb's discovery also finds the plugged bricks ------------------------------------------------------
@@ -366,7 +388,7 @@ def _patched_get_backend(*args, **kwargs):
 
 
 @contextlib.contextmanager
-def plug(brick=None, serial: str | None = None) -> Iterator:
+def plug(brick=None, serial: str | None = None, link: str | LinkModel = "usb") -> Iterator:
     """Plug a virtual brick into pyusb's default discovery for the duration of the ``with`` block.
 
     With no brick, a default :class:`emulator.VirtualBrick` is made, started on the real-time clock, yielded and
@@ -379,7 +401,7 @@ def plug(brick=None, serial: str | None = None) -> Iterator:
 
         brick = VirtualBrick()
         brick.start_realtime()
-    device = VirtualUsbDevice(brick, serial)
+    device = VirtualUsbDevice(brick, serial, link)
     with _plug_lock:
         if not _plugged:
             _original_get_backend = usb.backend.libusb1.get_backend

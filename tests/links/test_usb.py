@@ -104,12 +104,12 @@ def test_junk_and_stale_packets_are_dropped(brick):
     backend = backend_for(Wrapped(brick, mute={0x0B}))
     device = backend.devices[0]
     with open_transport("usb://", backend=backend) as t:
-        device._in.append(b"\xff\x00junk")  # noise on the IN pipe
-        device._in.append(b"\x02\x9b\x00")  # a reply to another opcode
+        device.inject(b"\xff\x00junk")  # noise on the IN pipe
+        device.inject(b"\x02\x9b\x00")  # a reply to another opcode
         assert t.request(b"\x01\x88")[:2] == b"\x02\x88"
         with pytest.raises(LinkTimeout):
             t.request(b"\x00\x0b", timeout_s=0.1)
-        device._in.append(b"\x02\x0b\x00\x11\x11")  # the late reply arrives after the timeout
+        device.inject(b"\x02\x0b\x00\x11\x11")  # the late reply arrives after the timeout
         backend.devices[0].brick.mute.clear()
         reply = t.request(b"\x00\x0b")
         assert reply != b"\x02\x0b\x00\x11\x11" and reply[:3] == b"\x02\x0b\x00"

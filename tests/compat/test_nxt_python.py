@@ -1,0 +1,179 @@
+"""Acceptance: unmodified nxt-python 3.5.1 drives the emulator over its devfile (pty), socket (nxt-server) and usb
+(pyusb inside ``emulator.usb.plug()``) backends — one suite, three links."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+
+import pytest
+
+nxt_locator = pytest.importorskip("nxt.locator")
+import nxt.error  # noqa: E402
+import nxt.motor  # noqa: E402
+import nxt.sensor  # noqa: E402
+import nxt.sensor.generic  # noqa: E402
+
+from emulator import VirtualBrick  # noqa: E402
+from emulator.serve import Server  # noqa: E402
+from emulator.usb import plug  # noqa: E402
+
+BACKENDS = ["devfile", "socket", "usb"]
+DISPLAY_MODULE_ID = 0x000A0001
+DISPLAY_SCREEN_OFFSET = 119
+
+
+@contextlib.contextmanager
+def nxt_python_brick(backend: str, brick: VirtualBrick):
+    if backend == "devfile":
+        with Server(brick, pty=True, link="bluetooth") as server:
+            b = nxt_locator.find(backends=["devfile"], filename=server.endpoints["pty"])
+            yield b
+            b.close()
+    elif backend == "socket":
+        with Server(brick, nxt_server=("127.0.0.1", 0), link="usb") as server:
+            host, port = server.address("nxt_server")
+            b = nxt_locator.find(backends=["socket"], server_host=host, server_port=port)
+            yield b
+            b.close()
+    else:
+        brick.start_realtime()
+        try:
+            with plug(brick):
+                b = nxt_locator.find(backends=["usb"])
+                yield b
+                b.close()
+        finally:
+            brick.stop_realtime()
+
+
+@pytest.fixture(params=BACKENDS)
+def vbrick(request):
+    brick = VirtualBrick(seed=5)
+    yield brick
+    if brick.realtime:
+        brick.stop_realtime()
+    brick.close()
+
+
+@pytest.fixture
+def b(request, vbrick):
+    with nxt_python_brick(request.node.callspec.params["vbrick"], vbrick) as brick:
+        yield brick
+
+
+def _until(predicate, timeout_s: float, what: str):
+    """Bounded wait on the brick's real-time clock (the motor needs time to turn)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"{what} not reached within {timeout_s} s")
+
+
+def test_device_info(b):
+    name, host, signals, free = b.get_device_info()
+    assert name == "NXT"
+    assert host.startswith("00:16:53:") and len(host) == 17
+    assert len(signals) == 4 and 0 < free <= 122112
+
+
+def test_firmware_version(b):
+    assert b.get_firmware_version() == ((1, 124), (1, 29))
+
+
+def test_battery_and_tone(b):
+    assert 6500 < b.get_battery_level() < 10000
+    b.play_tone(440, 50)
+    b.keep_alive()
+
+
+def test_motor_run_brake_idle(b):
+    m = b.get_motor(nxt.motor.Port.A)
+    start = m.get_tacho().tacho_count
+    m.run(100)
+    _until(lambda: m.get_tacho().tacho_count - start > 200, 3.0, "200° of rotation at full power")
+    at_brake = m.get_tacho().tacho_count
+    m.brake()  # power 0, speed-regulated, RUNNING: the regulator pulls the rotor back to where it was told to stop
+    readings = [m.get_tacho().tacho_count]
+
+    def settled():
+        time.sleep(0.1)
+        readings.append(m.get_tacho().tacho_count)
+        return abs(readings[-1] - readings[-2]) <= 2
+
+    _until(settled, 4.0, "the braked motor coming to rest")
+    a = readings[-1]
+    assert abs(a - at_brake) <= 150  # it overshoots while braking, then holds near the stop point
+    m.run(-60)
+    _until(lambda: m.get_tacho().tacho_count < a - 100, 3.0, "backwards rotation")
+    m.idle()
+    state = b.get_output_state(nxt.motor.Port.A)
+    assert state[1] == 0  # power 0 after idle
+
+
+def test_motor_turn_follows_physics(b):
+    m = b.get_motor(nxt.motor.Port.B)
+    start = m.get_tacho().tacho_count
+    m.turn(80, 360, brake=True)
+    time.sleep(0.2)
+    moved = m.get_tacho().tacho_count - start
+    assert 330 <= moved <= 540  # nxt-python stops within its latency threshold; the rotor coasts a little
+    m.idle()
+
+
+def test_default_sensors(b):
+    assert nxt.sensor.generic.Touch(b, nxt.sensor.Port.S1).is_pressed() in (True, False)
+    assert 0 <= nxt.sensor.generic.Sound(b, nxt.sensor.Port.S2).get_loudness() <= 1023
+    assert 0 <= nxt.sensor.generic.Light(b, nxt.sensor.Port.S3).get_lightness() <= 1023
+    us = nxt.sensor.generic.Ultrasonic(b, nxt.sensor.Port.S4)  # I²C: checks version, product id and type
+    assert 0 <= us.get_distance() <= 255
+
+
+def test_file_round_trip(b):
+    data = bytes(range(256)) * 3
+    with b.open_file("compat.dat", "wb", len(data)) as f:
+        f.write(data)
+    with b.open_file("compat.dat", "rb") as f:
+        assert f.read() == data
+    assert ("compat.dat", len(data)) in list(b.find_files("*.dat"))
+    b.file_delete("compat.dat")
+    with pytest.raises(nxt.error.FileNotFoundError):
+        b.open_file("compat.dat", "rb")
+
+
+def test_text_file(b):
+    with b.open_file("notes.txt", "w", 11) as f:
+        f.write("hello brick")
+    with b.open_file("notes.txt") as f:
+        assert f.read() == "hello brick"
+
+
+def test_mailbox_with_a_program_running(b):
+    program = b"MindstormsNXT\x00\x00\x05" + bytes(16)
+    with b.open_file("idle.rxe", "wb", len(program)) as f:
+        f.write(program)
+    b.start_program("idle.rxe")
+    try:
+        assert b.get_current_program_name() == "idle.rxe"
+        b.message_write(1, b"ping")
+        inbox, message = b.message_read(1, 0, True)
+        assert message.rstrip(b"\0") == b"ping"
+        with pytest.raises(nxt.error.EmptyMailboxError):
+            b.message_read(1, 0, True)
+    finally:
+        b.stop_program()
+    with pytest.raises(nxt.error.NoActiveProgramError):
+        b.message_write(1, b"late")
+
+
+def test_screenshot_reads(b):
+    """What nxt-screenshot does: the 800-byte screen from the Display IO map, 32 bytes a request."""
+    pixels = b""
+    for i in range(0, 100 * 64 // 8, 32):
+        mod_id, contents = b.read_io_map(DISPLAY_MODULE_ID, DISPLAY_SCREEN_OFFSET + i, 32)
+        assert mod_id == DISPLAY_MODULE_ID
+        pixels += contents
+    assert len(pixels) == 800
