@@ -74,8 +74,9 @@ class EmuTransport(Transport):
         self.realtime = clock_name == "realtime"
         self._started_realtime = False
         if self.realtime:
-            brick.start_realtime()
-            self._started_realtime = True
+            if not getattr(brick, "realtime", False):
+                brick.start_realtime()
+                self._started_realtime = True
             self.clock = WALL_CLOCK
         else:
             self.clock = BrickClock(brick)
