@@ -18,17 +18,21 @@ import inspect
 from collections.abc import Awaitable, Callable, Generator
 from typing import Any, TypeVar
 
+from . import sensors as _sensors
 from .brick import Brick
+from .mailbox import Mailbox
+from .motor import Motor, SyncedMotors
 
 __all__ = [
     "AsyncBrick", "aconnect", "async_twin", "AsyncMotor", "AsyncSyncedMotors", "AsyncTouchSensor",
     "AsyncLightSensor", "AsyncSoundSensor", "AsyncAngleSensor", "AsyncHiTechnicGyro", "AsyncUltrasonicSensor",
+    "AsyncMailbox",
 ]
 
 T = TypeVar("T")
 
 #: Methods of the sync classes that stay synchronous on the twin (no I/O, or handled by the twin itself).
-_KEEP_SYNC = frozenset({"close", "keep_alive_every", "call_sync"})
+_KEEP_SYNC = frozenset({"close", "keep_alive_every"})
 
 
 class _Runner:
@@ -52,19 +56,23 @@ def _coroutine_method(name: str, sync_fn: Callable[..., Any]) -> Callable[..., A
     return method
 
 
-def async_twin(sync_cls: type, name: str | None = None, keep_sync: frozenset[str] = _KEEP_SYNC) -> type:
+def async_twin(sync_cls: type, name: str | None = None, base: type | None = None,
+               keep_sync: frozenset[str] = _KEEP_SYNC) -> type:
     """A class whose public methods are coroutine versions of ``sync_cls``'s.
 
-    The twin is built as ``Twin(async_brick, *args)`` → ``sync_cls(async_brick.sync, *args)``; constructors of the
-    wrapped classes must therefore do no I/O (the objects here configure lazily on first use).
+    Without ``base`` the twin is built as ``Twin(async_brick, *args)`` → ``sync_cls(async_brick.sync, *args)``;
+    constructors of the wrapped classes must therefore do no I/O (the objects here configure lazily on first use).
+    ``base`` supplies its own construction (used for :class:`AsyncBrick`).
     """
     ns: dict[str, Any] = {"__doc__": f"Async twin of :class:`{sync_cls.__module__}.{sync_cls.__qualname__}`: the "
                                      f"same methods, as coroutines.\n\n{sync_cls.__doc__ or ''}",
-                          "sync_class": sync_cls}
+                          "sync_class": sync_cls, "__module__": __name__}
     for attr, value in inspect.getmembers(sync_cls):
         if attr.startswith("_") or attr in keep_sync or not inspect.isfunction(value):
             continue
         ns[attr] = _coroutine_method(attr, value)
+    if base is not None:
+        return type(name or f"Async{sync_cls.__name__}", (base,), ns)
 
     def __init__(self: Any, brick: AsyncBrick, *args: Any, **kwargs: Any) -> None:
         self._runner = brick._runner
@@ -111,17 +119,9 @@ class _AsyncBrickBase:
         return f"<AsyncBrick {self._sync.url}>"
 
 
-def _brick_twin() -> type:
-    twin = async_twin(Brick, "AsyncBrick")
-    methods = {k: v for k, v in vars(twin).items() if k not in ("__init__", "__getattr__", "__repr__")}
-    cls = type("AsyncBrick", (_AsyncBrickBase,), methods)
-    cls.__module__ = __name__
-    cls.__doc__ = ("Async twin of :class:`hil.brick.Brick` — the same methods, as coroutines, run one at a time in a "
-                   "worker thread.  Build it with ``AsyncBrick(brick)`` or ``await hil.aconnect(url)``.")
-    return cls
-
-
-AsyncBrick = _brick_twin()
+AsyncBrick = async_twin(Brick, "AsyncBrick", base=_AsyncBrickBase)
+AsyncBrick.__doc__ = ("Async twin of :class:`hil.brick.Brick` — the same methods, as coroutines, run one at a time "
+                      "in a worker thread.  Build it with ``AsyncBrick(brick)`` or ``await hil.aconnect(url)``.")
 
 
 class _Connecting:
@@ -152,9 +152,6 @@ def aconnect(url: str = "emu://", **kw: Any) -> Any:
     return _Connecting(url, kw)
 
 
-from . import sensors as _sensors  # noqa: E402
-from .motor import Motor, SyncedMotors  # noqa: E402
-
 AsyncMotor = async_twin(Motor)
 AsyncSyncedMotors = async_twin(SyncedMotors)
 AsyncTouchSensor = async_twin(_sensors.TouchSensor)
@@ -163,7 +160,4 @@ AsyncSoundSensor = async_twin(_sensors.SoundSensor)
 AsyncAngleSensor = async_twin(_sensors.AngleSensor)
 AsyncHiTechnicGyro = async_twin(_sensors.HiTechnicGyro)
 AsyncUltrasonicSensor = async_twin(_sensors.UltrasonicSensor)
-for _cls in (AsyncMotor, AsyncSyncedMotors, AsyncTouchSensor, AsyncLightSensor, AsyncSoundSensor, AsyncAngleSensor,
-             AsyncHiTechnicGyro, AsyncUltrasonicSensor):
-    _cls.__module__ = __name__
-del _cls
+AsyncMailbox = async_twin(Mailbox)

@@ -16,8 +16,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -374,12 +373,11 @@ class Brick:
         (55 data bytes a reply on USB, 119 on Bluetooth: ``transport.max_read - 3``)."""
         step = max(1, int(self.transport.max_read) - 3)
         out = bytearray()
-        while len(out) < count or count == 0:
+        while True:
             n = min(step, count - len(out))
             out += self.call("ReadIOMap", module_id=int(module_id), offset=offset + len(out), count=n).data
-            if count == 0:
-                break
-        return bytes(out)
+            if len(out) >= count:
+                return bytes(out)
 
     def write_iomap(self, module_id: int, offset: int, data: bytes) -> int:
         """Write ``data`` into a module's IO map (split to fit the link); returns the bytes written."""
@@ -540,13 +538,3 @@ def install_signal_handlers() -> Callable[[], None]:
 
     previous = signal.signal(signal.SIGTERM, _on_term)
     return lambda: signal.signal(signal.SIGTERM, previous)
-
-
-@contextmanager
-def signal_handlers() -> Iterator[None]:
-    restore = install_signal_handlers()
-    try:
-        yield
-    finally:
-        restore()
-

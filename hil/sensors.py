@@ -191,6 +191,7 @@ class UltrasonicSensor:
         self.configured = False
         self.round_trips = 0
         self.last_round_trips = 0
+        self._this_read = 0
 
     @staticmethod
     def bus_time_s(tx_len: int, rx_len: int) -> float:
