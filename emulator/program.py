@@ -112,7 +112,6 @@ class ProgramApi:
 
     def __init__(self, brick) -> None:
         self._brick = brick
-        self._ctx = None
 
     @property
     def now_ms(self) -> int:
