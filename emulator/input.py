@@ -42,12 +42,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
-import construct as cs
-
 from emulator.devices import NoDevice
-from emulator.output import struct_of
 from nxt_proto import codec
 from nxt_proto.constants import SENSOR_MODE_MASK, SENSOR_SLOPE_MASK, SensorMode, SensorType
+from nxt_proto.iomap import INPUT_IOMAP, INPUT_RECORD, struct_of
 
 ERR_ILLEGAL_VALUE = 0xC0
 SENSOR_RESOLUTION = 1023
@@ -81,24 +79,7 @@ _RAW, _BOOLEAN, _TRANSITION, _PERIOD = int(_M.RAW), int(_M.BOOLEAN), int(_M.TRAN
 _PCT, _CELSIUS, _FAHRENHEIT, _ANGLESTEPS = int(_M.PCTFULLSCALE), int(_M.CELSIUS), int(_M.FAHRENHEIT), \
     int(_M.ANGLESTEPS)
 
-# --- IO map layout, defined once (§3) --------------------------------------------------------------------
-INPUT_RECORD = cs.Struct(
-    "CustomZeroOffset" / cs.Int16ul,
-    "ADRaw" / cs.Int16ul,
-    "SensorRaw" / cs.Int16ul,
-    "SensorValue" / cs.Int16sl,
-    "SensorType" / cs.Int8ul,
-    "SensorMode" / cs.Int8ul,
-    "SensorBoolean" / cs.Int8ul,
-    "DigiPinsDir" / cs.Int8ul,
-    "DigiPinsIn" / cs.Int8ul,
-    "DigiPinsOut" / cs.Int8ul,
-    "CustomPctFullScale" / cs.Int8ul,
-    "CustomActiveStatus" / cs.Int8ul,
-    "InvalidData" / cs.Int8ul,
-    cs.Padding(3),
-)
-INPUT_IOMAP = cs.Array(4, INPUT_RECORD)
+# --- the IO map layout is defined once, in nxt_proto.iomap (§3) ---------------------------------------------
 _RECORD, _RECORD_FIELDS = struct_of(INPUT_RECORD)
 RECORD_SIZE = _RECORD.size  # 20
 IOMAP_SIZE = INPUT_IOMAP.sizeof()  # 80

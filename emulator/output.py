@@ -26,14 +26,12 @@ ignored: the firmware overwrites them on its next pass. MotorRPM is stored and r
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Mapping
 from typing import Any
 
-import construct as cs
-
 from nxt_proto import codec
 from nxt_proto.constants import OutputMode, RegulationMode, RunState
+from nxt_proto.iomap import OUTPUT_IOMAP, OUTPUT_RECORD, struct_of
 
 # --- firmware constants (§6) -------------------------------------------------------------------------------
 _MOTORON = int(OutputMode.MOTORON)
@@ -67,52 +65,7 @@ DEFAULT_PWN_FREQ = 8  #: PwnFreq IO-map byte (kHz); stored only
 #: Status for a port outside 0..2 (§2: "other port → 0xC0").
 ERR_ILLEGAL_VALUE = 0xC0
 
-# --- the IO map layout, defined once (§3) -------------------------------------------------------------------
-OUTPUT_RECORD = cs.Struct(
-    "TachoCount" / cs.Int32sl,
-    "BlockTachoCount" / cs.Int32sl,
-    "RotationCount" / cs.Int32sl,
-    "TachoLimit" / cs.Int32ul,
-    "MotorRPM" / cs.Int16sl,
-    "Flags" / cs.Int8ul,
-    "Mode" / cs.Int8ul,
-    "Speed" / cs.Int8sl,
-    "ActualSpeed" / cs.Int8sl,
-    "RegPParameter" / cs.Int8ul,
-    "RegIParameter" / cs.Int8ul,
-    "RegDParameter" / cs.Int8ul,
-    "RunState" / cs.Int8ul,
-    "RegMode" / cs.Int8ul,
-    "Overloaded" / cs.Int8ul,
-    "SyncTurnParameter" / cs.Int8sl,
-    cs.Padding(3),
-)
-OUTPUT_IOMAP = cs.Struct("Outputs" / cs.Array(3, OUTPUT_RECORD), "PwnFreq" / cs.Int8ul)
-
-
-def struct_of(con: cs.Struct) -> tuple[struct.Struct, tuple[str, ...]]:
-    """A :class:`struct.Struct` and the field names equivalent to a flat construct ``Struct``.
-
-    Lets the IO maps keep one construct definition while packing with :mod:`struct` (fast, no construct
-    objects per read).
-    """
-    fmt = "<"
-    names: list[str] = []
-    for sc in con.subcons:
-        inner = sc.subcon if isinstance(sc, cs.Renamed) else sc
-        if isinstance(inner, cs.FormatField):
-            fmt += inner.fmtstr.lstrip("<>=!")
-            names.append(sc.name)
-        elif isinstance(inner, cs.Padded) and inner.subcon is cs.Pass:
-            fmt += f"{inner.length}x"
-        else:
-            raise TypeError(f"struct_of: unsupported field {sc!r} in {con!r}")
-    packer = struct.Struct(fmt)
-    if packer.size != con.sizeof():
-        raise AssertionError(f"struct_of: {fmt} is {packer.size} bytes, construct says {con.sizeof()}")
-    return packer, tuple(names)
-
-
+# --- the IO map layout is defined once, in nxt_proto.iomap (§3) ---------------------------------------------
 _RECORD, _RECORD_FIELDS = struct_of(OUTPUT_RECORD)
 RECORD_SIZE = _RECORD.size  # 32
 IOMAP_SIZE = OUTPUT_IOMAP.sizeof()  # 97

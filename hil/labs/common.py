@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import struct
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import numpy as np
 
 from hil.brick import Brick, connect
 from nxt_proto.constants import ModuleId, OutputMode, RegulationMode, RunState
+from nxt_proto.iomap import OUTPUT_RECORD, OUTPUT_RECORD_SIZE, struct_of
 
 __all__ = [
     "LabError", "emu_url", "is_emu", "open_brick", "FixedRate", "MotorReading", "read_motor", "read_output_record",
@@ -32,16 +32,10 @@ __all__ = [
 
 PORT_LETTERS = "ABC"
 
-#: Output IO map record (reference nxt-protocol.md §3): TachoCount s32, BlockTachoCount s32, RotationCount s32,
-#: TachoLimit u32, MotorRPM s16, Flags, Mode, Speed s8, ActualSpeed s8, RegP, RegI, RegD, RunState, RegMode,
-#: Overloaded, SyncTurnParameter s8, 3 spare — 32 bytes a port. ActualSpeed is the PWM the firmware applies;
+#: The Output IO map record (nxt_proto.iomap, reference §3). ActualSpeed is the PWM the firmware applies;
 #: GetOutputState only echoes the power set point, so the regulator's output is visible only here.
-_OUTPUT_RECORD = struct.Struct("<iiiIhBBbbBBBBBBb3x")
-_OUTPUT_RECORD_SIZE = 32
-_OUTPUT_FIELDS = ("tacho_count", "block_tacho_count", "rotation_count", "tacho_limit", "motor_rpm", "flags", "mode",
-                  "speed", "actual_speed", "reg_p", "reg_i", "reg_d", "run_state", "reg_mode", "overloaded",
-                  "sync_turn")
-assert _OUTPUT_RECORD.size == _OUTPUT_RECORD_SIZE
+_OUTPUT_RECORD, _OUTPUT_FIELDS = struct_of(OUTPUT_RECORD)
+_OUTPUT_RECORD_SIZE = OUTPUT_RECORD_SIZE
 
 
 class LabError(RuntimeError):
@@ -134,7 +128,7 @@ def read_motor(brick: Brick, port: int, *, with_pwm: bool = False) -> MotorReadi
     """Encoder (and with ``with_pwm`` the applied PWM) in one transaction."""
     if with_pwm:
         rec = read_output_record(brick, port)
-        return MotorReading(brick.clock.monotonic(), rec["rotation_count"], rec["actual_speed"])
+        return MotorReading(brick.clock.monotonic(), rec["RotationCount"], rec["ActualSpeed"])
     st = brick.get_output_state(port)
     return MotorReading(brick.clock.monotonic(), st.rotation_count_deg)
 

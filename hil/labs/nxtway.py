@@ -38,6 +38,7 @@ from hil.brick import Brick, connect
 from hil.datalog import Recorder
 from hil.labs.common import FixedRate, is_emu, print_table, write_csv, write_summary
 from nxt_proto.constants import ModuleId, OutputMode, RegulationMode, RunState, SensorMode, SensorType
+from nxt_proto.iomap import OUTPUT_RECORD, OUTPUT_RECORD_SIZE, field_offset
 
 NAME = "nxtway"
 TITLE = "4 NXTway-GS self-balancing robot"
@@ -167,8 +168,9 @@ def run_on_brick(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
 
 # -- on the PC ------------------------------------------------------------------------------------------------
 _COUNTS = struct.Struct("<i")
-_IOMAP_OFFSET = 32 * LEFT + 8  # RotationCount of B; C's is 32 bytes further
-_IOMAP_COUNT = 32 * (RIGHT - LEFT) + 4
+_ROTATION_OFFSET = field_offset(OUTPUT_RECORD, "RotationCount")
+_IOMAP_OFFSET = OUTPUT_RECORD_SIZE * LEFT + _ROTATION_OFFSET  # RotationCount of B; C's is one record further
+_IOMAP_COUNT = OUTPUT_RECORD_SIZE * (RIGHT - LEFT) + 4
 
 
 def read_counts(brick: Brick, iomap: bool) -> tuple[int, int, int]:
