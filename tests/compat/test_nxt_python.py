@@ -106,7 +106,10 @@ def test_motor_run_brake_idle(b):
 
     _until(settled, 4.0, "the braked motor coming to rest")
     a = readings[-1]
-    assert abs(a - at_brake) <= 150  # it overshoots while braking, then holds near the stop point
+    # it overshoots while braking (by how much depends on the link's latency), then holds near the stop point
+    assert abs(a - at_brake) <= 300
+    time.sleep(0.3)
+    assert abs(m.get_tacho().tacho_count - a) <= 2  # braked: it holds
     m.run(-60)
     _until(lambda: m.get_tacho().tacho_count < a - 100, 3.0, "backwards rotation")
     m.idle()
