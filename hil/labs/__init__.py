@@ -6,6 +6,8 @@
 | ``pid-position`` | :mod:`hil.labs.pid_position` | 2.2 host position PID, Z-N / T-L tuning, dead zone |
 | ``sysid`` | :mod:`hil.labs.sysid` | 2.3 PRBS, ``tfest``, validation, verification |
 | ``model-pid`` | :mod:`hil.labs.model_pid` | 2.4 PID designed on the identified model |
+| ``nxtway`` | :mod:`hil.labs.nxtway` | 4 NXTway-GS balancing robot, LQR servo on the brick or from the PC |
+| ``cart`` | :mod:`hil.labs.cart` | 6 pendulum on a cart, sway-minimising cart control |
 
 Every lab writes ``summary.json``, CSV logs and PNG figures into its output directory and prints a short table.
 """
@@ -23,6 +25,8 @@ LABS: dict[str, str] = {
     "pid-position": "hil.labs.pid_position",
     "sysid": "hil.labs.sysid",
     "model-pid": "hil.labs.model_pid",
+    "nxtway": "hil.labs.nxtway",
+    "cart": "hil.labs.cart",
 }
 
 

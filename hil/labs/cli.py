@@ -19,9 +19,23 @@ _DURATION_KEY = {"pid-observe": "duration_s", "sysid": "duration_s", "pid-positi
                  "model-pid": "step_s"}
 
 
+#: Labs whose modules define their own flags (``add_arguments`` / ``options_from``).
+_OWN_FLAGS = ("nxtway", "cart")
+
+
 def _lab_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("name", choices=list(LABS), help="the lab (seed section 2.1–2.4)")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default out/NAME)")
+    sub = p.add_subparsers(dest="name", required=True, metavar="NAME",
+                           help=f"the lab: {', '.join(LABS)}")
+    for name in LABS:
+        q = sub.add_parser(name, help=f"seed lab {name}")
+        q.add_argument("--out", type=Path, default=None, help="output directory (default out/NAME)")
+        if name in _OWN_FLAGS:
+            lab_module(name).add_arguments(q)
+        else:
+            _motor_lab_args(q)
+
+
+def _motor_lab_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None,
                    help="emu:// only: the link's latency model")
     p.add_argument("--seed", type=int, default=None, help="emu:// only: the emulator's random seed")
@@ -71,7 +85,8 @@ def _lab_options(args: argparse.Namespace) -> dict[str, Any]:
 def _lab(args: argparse.Namespace) -> int:
     module = lab_module(args.name)
     out = args.out if args.out is not None else Path("out") / args.name
-    module.run(args.brick, out, **_lab_options(args))
+    opts = module.options_from(args) if args.name in _OWN_FLAGS else _lab_options(args)
+    module.run(args.brick, out, **{k: v for k, v in opts.items() if v is not None})
     print(f"results: {out / 'summary.json'}")
     return 0
 
@@ -91,8 +106,8 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def register(register_command: Callable[..., None]) -> None:
-    register_command("lab", _lab_args, _lab, "run a DC-motor lab of the seed (pid-observe, pid-position, sysid, "
-                                             "model-pid)")
+    register_command("lab", _lab_args, _lab, "run a lab of the seed (pid-observe, pid-position, sysid, model-pid, "
+                                             "nxtway, cart)")
     register_command("demo", _demo_args, _demo, "sysid → model-pid → balancing robot on the emulator, index.html")
 
 
