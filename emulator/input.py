@@ -45,7 +45,7 @@ from typing import Any, NamedTuple
 from emulator.devices import NoDevice
 from nxt_proto import codec
 from nxt_proto.constants import SENSOR_MODE_MASK, SENSOR_SLOPE_MASK, SensorMode, SensorType
-from nxt_proto.iomap import INPUT_IOMAP, INPUT_RECORD, struct_of
+from nxt_proto.iomap import INPUT_IOMAP, INPUT_RECORD, patch_records, struct_of
 
 ERR_ILLEGAL_VALUE = 0xC0
 SENSOR_RESOLUTION = 1023
@@ -421,13 +421,7 @@ class Input:
     def write_iomap(self, offset: int, data: bytes) -> None:
         """Plain memory: every field written is stored (the next pass acts on Type, Mode, …)."""
         image = bytearray(self._iomap())
-        end = min(offset + len(data), len(image))
-        if offset >= end:
-            return
-        image[offset:end] = data[: end - offset]
-        for n, p in enumerate(self._ports):
-            lo = n * RECORD_SIZE
-            if end <= lo or offset >= lo + RECORD_SIZE:
-                continue
+        for n in patch_records(image, offset, data, RECORD_SIZE, len(self._ports)):
+            p, lo = self._ports[n], n * RECORD_SIZE
             (p.custom_zero, p.ad_raw, p.sensor_raw, p.sensor_value, p.type, p.mode, p.boolean, p.digi_dir,
              p.digi_in, p.digi_out, p.custom_pct, p.custom_active, p.invalid) = _RECORD.unpack_from(image, lo)

@@ -31,7 +31,7 @@ from typing import Any
 
 from nxt_proto import codec
 from nxt_proto.constants import OutputMode, RegulationMode, RunState
-from nxt_proto.iomap import OUTPUT_IOMAP, OUTPUT_RECORD, struct_of
+from nxt_proto.iomap import OUTPUT_IOMAP, OUTPUT_RECORD, patch_records, struct_of
 
 # --- firmware constants (§6) -------------------------------------------------------------------------------
 _MOTORON = int(OutputMode.MOTORON)
@@ -668,14 +668,9 @@ class Output:
     def write_iomap(self, offset: int, data: bytes) -> None:
         """Overwrite IO-map bytes; settings act through the Flags byte at the next pass (module docstring)."""
         image = bytearray(self._iomap())
-        end = min(offset + len(data), len(image))
-        if offset >= end:
-            return
-        image[offset:end] = data[: end - offset]
-        for n, p in enumerate(self._ports):
-            lo = n * RECORD_SIZE
-            if end <= lo or offset >= lo + RECORD_SIZE:
-                continue
+        end = offset + len(data)
+        for n in patch_records(image, offset, data, RECORD_SIZE, len(self._ports)):
+            p, lo = self._ports[n], n * RECORD_SIZE
             rec = dict(zip(_RECORD_FIELDS, _RECORD.unpack_from(image, lo)))
             p.flags = rec["Flags"]
             p.mode = rec["Mode"]

@@ -12,7 +12,7 @@ import struct
 import construct as cs
 
 __all__ = ["OUTPUT_RECORD", "OUTPUT_IOMAP", "INPUT_RECORD", "INPUT_IOMAP", "struct_of", "field_offset",
-           "OUTPUT_RECORD_SIZE", "INPUT_RECORD_SIZE", "DISPLAY_SCREEN_OFFSET", "DISPLAY_SCREEN_BYTES"]
+           "OUTPUT_RECORD_SIZE", "INPUT_RECORD_SIZE", "patch_records", "DISPLAY_SCREEN_OFFSET", "DISPLAY_SCREEN_BYTES"]
 
 #: Output IO map: three 32-byte records, then PwnFreq.  ActualSpeed is the PWM the firmware applies (GetOutputState
 #: only echoes the power set point).
@@ -90,6 +90,16 @@ def field_offset(record: cs.Struct, name: str) -> int:
             return off
         off += sc.sizeof()
     raise KeyError(f"no field {name!r} in the record")
+
+
+def patch_records(image: bytearray, offset: int, data: bytes, record_size: int, records: int) -> list[int]:
+    """Write ``data`` into ``image`` at ``offset`` (clipped to the image's end) and return the indices of the
+    ``record_size``-byte records, among the first ``records``, that the write touched."""
+    end = min(offset + len(data), len(image))
+    if offset >= end:
+        return []
+    image[offset:end] = data[: end - offset]
+    return [n for n in range(records) if offset < (n + 1) * record_size and end > n * record_size]
 
 
 OUTPUT_RECORD_SIZE = OUTPUT_RECORD.sizeof()  # 32
