@@ -29,6 +29,8 @@ def _lab_args(p: argparse.ArgumentParser) -> None:
     for name in LABS:
         q = sub.add_parser(name, help=f"seed lab {name}")
         q.add_argument("--out", type=Path, default=None, help="output directory (default out/NAME)")
+        # also accepted after the lab's name; the `lab` command's own --brick (default emu://) otherwise
+        q.add_argument("--brick", default=argparse.SUPPRESS, metavar="URL", help="the brick (default emu://)")
         if name in _OWN_FLAGS:
             lab_module(name).add_arguments(q)
         else:

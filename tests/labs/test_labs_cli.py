@@ -31,3 +31,16 @@ def test_demo_short_writes_index_html(tmp_path: Path, capsys: pytest.CaptureFixt
     for src in index.split("src='")[1:]:
         assert (tmp_path / src.split("'")[0]).is_file()
     assert "model-pid: overshoot predicted / measured" in capsys.readouterr().out
+
+
+def test_lab_nxtway_and_cart_are_lab_subcommands(tmp_path: Path) -> None:
+    import json
+
+    assert cli.main(["lab", "nxtway", "--brick", "emu://", "--mode", "on-brick", "--duration", "3", "--no-push",
+                     "--out", str(tmp_path / "nx")]) == 0
+    s = json.loads((tmp_path / "nx" / "summary.json").read_text())
+    assert s["mode"] == "on-brick" and s["balanced"] is True and s["max_abs_pitch_deg"] < 3
+    assert len(s["gains"]["k_f"]) == 4
+    assert cli.main(["lab", "cart", "--out", str(tmp_path / "cart")]) == 0
+    c = json.loads((tmp_path / "cart" / "summary.json").read_text())
+    assert c["lab"] == "cart"
