@@ -330,7 +330,7 @@ def fuzz_usb(c: Campaign, res: Result) -> None:
     from emulator.usb import backend_for
 
     brick = VirtualBrick(seed=c.seed)
-    dev = usb.core.find(backend=backend_for(brick), idVendor=0x0694, idProduct=0x0002)
+    dev = usb.core.find(backend=backend_for(brick, link="none"), idVendor=0x0694, idProduct=0x0002)
     dev.set_configuration()
     gen = TelegramGen(c.seed + 1, max_len=100)
     timeout_ms = int(c.round_timeout_s * 1000)

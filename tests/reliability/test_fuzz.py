@@ -1,0 +1,115 @@
+"""Fuzzing: hypothesis properties on ``VirtualBrick.handle`` and a short campaign of ``tools/fuzz.py`` per link.
+
+The long campaign (100k inputs per link) is documented in docs/reliability.md; here each link gets a few hundred
+inputs so the suite stays fast.
+"""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from emulator import VirtualBrick
+from nxt_proto import codec
+from nxt_proto.commands import COMMANDS
+from tools import fuzz
+
+_BRICK = VirtualBrick(seed=3)
+_CMDS = list(COMMANDS.values())
+
+
+def _answer_ok(telegram: bytes, link: str) -> None:
+    reply = _BRICK.handle(telegram, link)
+    assert fuzz.check_reply(telegram, reply) is None, (telegram.hex(), reply)
+    # a valid request after any input is answered correctly
+    probe = _BRICK.handle(codec.GetOutputState(port=1).encode(), link)
+    assert fuzz.check_probe(probe, 1) is None
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.binary(max_size=80), link=st.sampled_from(["usb", "bluetooth", "emu"]))
+def test_random_bytes_are_answered_by_the_rules(data: bytes, link: str) -> None:
+    _answer_ok(data, link)
+
+
+@st.composite
+def mutated(draw) -> bytes:
+    import random
+
+    cmd = draw(st.sampled_from(_CMDS))
+    rng = random.Random(draw(st.integers(0, 2**32 - 1)))
+    gen = fuzz.TelegramGen(0)
+    gen.rng = rng
+    base = fuzz.valid_telegram(cmd, rng)
+    return gen.mutate(base) if draw(st.booleans()) else base
+
+
+@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(telegram=mutated(), link=st.sampled_from(["usb", "bluetooth"]))
+def test_mutated_table_telegrams_are_answered_by_the_rules(telegram: bytes, link: str) -> None:
+    _answer_ok(telegram, link)
+
+
+@settings(max_examples=200, deadline=None)
+@given(telegram=mutated())
+def test_no_reply_types_get_nothing(telegram: bytes) -> None:
+    if len(telegram) >= 2:
+        silent = bytes((telegram[0] | 0x80,)) + telegram[1:]
+        assert _BRICK.handle(silent, "usb") is None
+
+
+def test_handler_exceptions_never_happen_under_fuzz() -> None:
+    brick = VirtualBrick(seed=11)
+    gen = fuzz.TelegramGen(5)
+    for _ in range(3000):
+        t = gen.next()
+        assert fuzz.check_reply(t, brick.handle(t, "usb")) is None
+    assert brick.stats["internal_errors"] == 0
+
+
+def test_memory_stays_bounded_in_process() -> None:
+    brick = VirtualBrick(seed=12)
+    gen = fuzz.TelegramGen(6)
+    for _ in range(500):  # warm-up: caches, flash files up to the table's limits
+        brick.handle(gen.next(), "usb")
+    tracemalloc.start()
+    try:
+        before, _ = tracemalloc.get_traced_memory()
+        for _ in range(3000):
+            brick.handle(gen.next(), "usb")
+        after, _ = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # the flash holds at most 122 KiB of files; everything else is fixed-size state
+    assert after - before < 512 * 1024, f"grew {(after - before) / 1024:.0f} KiB over 3000 fuzz telegrams"
+
+
+@pytest.mark.parametrize("link", ["inproc", "usb"])
+def test_short_campaign_in_process(link: str) -> None:
+    res = fuzz.run_link(link, fuzz.Campaign(count=1500, seconds=20, seed=21, round_timeout_s=2.0))
+    assert res.rounds >= 1500 or res.seconds >= 20
+    assert not res.violations, "\n".join(res.violations[:5])
+
+
+@pytest.fixture(scope="module")
+def served_process():
+    server = fuzz.ServedEmulator()
+    yield server
+    server.close()
+
+
+@pytest.mark.parametrize("link", ["pty", "tcp", "nxt-server"])
+def test_short_campaign_over_the_served_process(served_process, link: str) -> None:
+    res = fuzz.run_link(link, fuzz.Campaign(count=600, seconds=20, seed=22, round_timeout_s=2.0), served_process)
+    assert served_process.alive(), served_process.log_text()
+    assert res.rounds > 0
+    assert not res.violations, "\n".join(res.violations[:5])
+
+
+def test_campaign_cli_runs_bounded(capsys) -> None:
+    assert fuzz.main(["--links", "inproc", "--count", "200", "--seconds", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "inproc" in out and "PASS" in out
