@@ -81,10 +81,15 @@ class Motor:
     def name(self) -> str:
         return _LETTERS[self.port]
 
-    def run(self, power: int, regulated: bool = True) -> None:
-        """Run forever at ``power`` percent; regulated = the firmware's speed regulation (power is then a speed)."""
+    def run(self, power: int, regulated: bool = True, brake: bool = True) -> None:
+        """Run forever at ``power`` percent; regulated = the firmware's speed regulation (power is then a speed).
+
+        ``brake=True`` (as NXT-G sends) drives the PWM off-phase in brake mode, where speed is linear in PWM and
+        the regulator settles cleanly; ``brake=False`` floats the off-phase (nxt-python's default), where a lightly
+        loaded motor runs nearly as fast at low PWM as at high PWM.
+        """
         power = _check_power(power)
-        mode = OutputMode.MOTORON | (OutputMode.REGULATED if regulated else 0)
+        mode = OutputMode.MOTORON | (OutputMode.BRAKE if brake else 0) | (OutputMode.REGULATED if regulated else 0)
         reg = RegulationMode.SPEED if regulated else RegulationMode.IDLE
         self.brick.set_output_state(self.port, power, mode, reg, 0, RunState.RUNNING, 0)
 

@@ -143,5 +143,19 @@ def test_state_decodes_enums(b):
     m.run(20)
     b.sleep(0.2)
     st = m.state()
-    assert st.run_state is RunState.RUNNING and st.mode == OutputMode.MOTORON | OutputMode.REGULATED
+    assert st.run_state is RunState.RUNNING and st.mode == OutputMode.MOTORON | OutputMode.BRAKE | OutputMode.REGULATED
     assert repr(m).startswith("<Motor A")
+
+
+def test_regulated_run_holds_the_set_speed_in_brake_mode():
+    """power 50 regulated = 50 counts per ~100 ms regulation period ≈ 495 °/s once settled (reference §6)."""
+    import hil as _hil
+
+    with _hil.connect("emu://?seed=1") as b:
+        m = _hil.Motor(b, "B")
+        m.run(50)
+        b.sleep(1.0)
+        start = m.rotation_count_deg()
+        b.sleep(1.0)
+        speed = m.rotation_count_deg() - start
+    assert 470 <= speed <= 520
