@@ -1,0 +1,101 @@
+"""``--flash DIR``: SIGKILL of the served emulator process at seeded random moments during uploads never leaves a
+corrupt or half-written file visible after a restart; every file whose upload completed is there, byte for byte."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from hil.brick import Brick
+from hil.errors import LinkError
+from hil.transports import open_transport
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class Served:
+    def __init__(self, flash: Path, ready: Path):
+        if ready.exists():
+            ready.unlink()
+        env = dict(os.environ, PYTHONPATH=str(REPO))
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "emulator.serve", "--flash", str(flash), "--tcp", "127.0.0.1:0",
+             "--ready-file", str(ready)], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        deadline = time.monotonic() + 20
+        while not ready.exists():
+            assert self.proc.poll() is None, self.proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "emulator did not start in 20 s"
+            time.sleep(0.01)
+        self.url = "tcp://" + json.loads(ready.read_text())["tcp"]
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait(10)
+        if not self.proc.stderr.closed:
+            self.proc.stderr.close()
+
+
+def _payload(rng: random.Random, i: int) -> bytes:
+    return rng.randbytes(rng.choice((1, 60, 61, 255, 256, 700, 3000)))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_sigkill_during_uploads_never_leaves_a_torn_file(tmp_path: Path, seed: int) -> None:
+    rng = random.Random(seed)
+    flash, ready = tmp_path / "flash", tmp_path / "ready.json"
+    complete: dict[str, bytes] = {}
+    for life in range(3):
+        served = Served(flash, ready)
+        # odd lives: killed right after the n-th Write was answered; even lives: at a random wall-clock moment,
+        # which also lands inside Close and the flash store's write-then-rename
+        kill_after = rng.randint(1, 60) if life % 2 else 10**9
+        timer = threading.Timer(rng.uniform(0.005, 0.25), served.kill) if not life % 2 else None
+        chunks = 0
+
+        def progress(done: int, total: int, served: Served = served, kill_after: int = kill_after) -> None:
+            nonlocal chunks
+            if done:
+                chunks += 1
+            if chunks >= kill_after:
+                served.kill()  # mid-write: the server may be anywhere in persisting the last chunk
+
+        b = Brick(open_transport(served.url), timeout_s=2.0)
+        if timer is not None:
+            timer.start()
+        try:
+            for i in range(40):
+                name = f"f{life}_{i}.rxe"
+                data = _payload(rng, i)
+                b.upload(data, name, progress)
+                complete[name] = data
+        except LinkError:
+            pass
+        finally:
+            b.transport.close()
+            if timer is not None:
+                timer.join()
+        if served.proc.poll() is None:
+            served.kill()
+        # restart on the same flash: what is visible must be whole
+        again = Served(flash, ready)
+        with Brick(open_transport(again.url), timeout_s=2.0) as check:
+            visible = {f.name: f.size_bytes for f in check.list_files()}
+            for name, size in visible.items():
+                assert name in complete, f"{name} ({size} B) is visible but its upload never completed"
+                assert check.download(name) == complete[name], f"{name} differs from what was uploaded"
+            missing = set(complete) - set(visible)
+            # an upload is complete once Close was answered; a kill just after the answer may lose nothing else
+            assert not missing, f"completed uploads lost: {sorted(missing)}"
+        again.kill()
+    leftovers = [p.name for p in flash.iterdir() if not p.name.endswith(".nxf")]
+    assert not [n for n in leftovers if not n.endswith(".tmp")], leftovers
