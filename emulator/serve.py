@@ -10,6 +10,11 @@ Endpoints (any combination):
   telegrams split by :class:`nxt_proto.framing.NxtServerSplitter`, 0x98 answered with the link type (``usb``, or
   ``bluetooth`` under the bluetooth link model), 0x99 = the client is closing.
 
+Latency.  A real brick always has link latency, and host code relies on it (nxt-python's ultrasonic driver polls the
+I²C status 30 times without waiting), so each endpoint defaults to the link model its wire implies
+(:data:`DEFAULT_LINKS`): ``pty`` and ``tcp`` carry Bluetooth framing → ``bluetooth``; ``nxt_server`` → ``usb``.
+``link=`` / ``--link`` overrides all endpoints or some (:func:`parse_link`, :func:`resolve_links`).
+
 One thread runs a :mod:`selectors` loop over every endpoint.  The brick runs on its real-time clock; each request is
 handed to ``brick.handle`` after the link model's to-brick delay and its reply written after the to-host delay,
 scheduled on a timer heap so that a slow link never blocks the other endpoints.
@@ -38,8 +43,9 @@ import sys
 import threading
 import time
 import tty
-from collections.abc import Callable
-from typing import IO, Any
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import IO, Any, Union
 
 from nxt_proto.framing import (
     MAX_BT_REQUEST,
@@ -54,10 +60,99 @@ from nxt_proto.status import FramingError
 
 from .linkmodel import LinkModel, get_link_model
 
-__all__ = ["Server", "main", "parse_address", "LOOPBACK"]
+__all__ = ["Server", "ServedProcess", "main", "parse_address", "parse_link", "resolve_links", "LOOPBACK",
+           "ENDPOINTS", "DEFAULT_LINKS"]
 
 LOOPBACK = "127.0.0.1"
 _READ_CHUNK = 65536
+
+#: The endpoints, in the order they are started and printed.
+ENDPOINTS = ("pty", "tcp", "nxt_server")
+#: The link model each endpoint's wire implies: a pty stands in for /dev/rfcomm0 and ``tcp`` carries the same
+#: Bluetooth framing; nxt-server is nxt-python's USB/Bluetooth relay, whose usual brick is on USB.
+DEFAULT_LINKS: dict[str, str] = {"pty": "bluetooth", "tcp": "bluetooth", "nxt_server": "usb"}
+#: ``link=`` of :class:`Server`: "auto" (each endpoint's default), one model for all, or endpoint → model
+#: (missing endpoints and "auto" values take their default).
+LinkSpec = Union[str, LinkModel, Mapping[str, Union[str, LinkModel]]]
+
+_ENDPOINT_ALIASES = {"pty": "pty", "tcp": "tcp", "nxt_server": "nxt_server", "nxt-server": "nxt_server"}
+
+
+def _model_name(value: str | LinkModel, where: str) -> str | LinkModel:
+    if isinstance(value, LinkModel):
+        return value
+    name = str(value).strip().lower()
+    if name == "auto":
+        return name
+    try:
+        get_link_model(name)
+    except ValueError:
+        raise ValueError(f"{where}: unknown link model {value!r}; choose one of auto, none, usb, bluetooth") from None
+    return name
+
+
+def parse_link(text: str) -> dict[str, str]:
+    """The ``--link`` syntax: ``MODEL`` (every endpoint) or ``ENDPOINT=MODEL[,ENDPOINT=MODEL...]``.
+
+    MODEL is none, usb, bluetooth or auto (the endpoint's wire default); ENDPOINT is pty, tcp or nxt-server.
+    Returns {"*": MODEL} or {endpoint: MODEL}; raises ValueError with a message naming the bad part.
+    """
+    text = text.strip()
+    if not text:
+        raise ValueError("empty link specification; expected MODEL or ENDPOINT=MODEL[,ENDPOINT=MODEL...]")
+    if "=" not in text:
+        if "," in text:
+            raise ValueError(f"{text!r}: one MODEL for all endpoints, or ENDPOINT=MODEL pairs separated by commas")
+        return {"*": str(_model_name(text, repr(text)))}
+    out: dict[str, str] = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        key = key.strip().lower()
+        if not sep or not value.strip():
+            raise ValueError(f"{part.strip()!r} in {text!r}: expected ENDPOINT=MODEL (e.g. pty=none)")
+        if key not in _ENDPOINT_ALIASES:
+            raise ValueError(f"{part.strip()!r}: unknown endpoint {key!r}; endpoints are pty, tcp, nxt-server")
+        name = _ENDPOINT_ALIASES[key]
+        model = str(_model_name(value, part.strip()))
+        if out.get(name, model) != model:
+            raise ValueError(f"{text!r}: endpoint {key} given two different models ({out[name]} and {model})")
+        out[name] = model
+    return out
+
+
+def merge_links(specs: Iterable[Mapping[str, str]]) -> dict[str, str]:
+    """Several ``--link`` options combined: the last "*" wins; an endpoint named twice must agree."""
+    out: dict[str, str] = {}
+    for spec in specs:
+        for key, model in spec.items():
+            if key != "*" and out.get(key, model) != model:
+                label = key.replace("_", "-")
+                raise ValueError(f"--link: endpoint {label} given two different models ({out[key]} and {model})")
+            out[key] = model
+    return out
+
+
+def resolve_links(link: LinkSpec = "auto") -> dict[str, LinkModel]:
+    """Every endpoint's :class:`LinkModel` for ``link``: "auto" or a missing endpoint → :data:`DEFAULT_LINKS`;
+    a model name (or LinkModel) → all endpoints; a mapping (keys pty/tcp/nxt_server or nxt-server, and "*" for
+    the rest) → per endpoint."""
+    if isinstance(link, (str, LinkModel)):
+        spec: dict[str, str | LinkModel] = {"*": _model_name(link, "link")}
+    elif isinstance(link, Mapping):
+        spec = {}
+        for key, value in link.items():
+            if key != "*" and key not in _ENDPOINT_ALIASES:
+                raise ValueError(f"link: unknown endpoint {key!r}; endpoints are pty, tcp, nxt_server")
+            spec[_ENDPOINT_ALIASES.get(key, key)] = _model_name(value, f"link[{key!r}]")
+    else:
+        raise TypeError(f"link: expected a model name, a LinkModel or a mapping, not {type(link).__name__}")
+    out: dict[str, LinkModel] = {}
+    for name in ENDPOINTS:
+        value = spec.get(name, spec.get("*", "auto"))
+        if value == "auto":
+            value = DEFAULT_LINKS[name]
+        out[name] = value if isinstance(value, LinkModel) else get_link_model(value)
+    return out
 
 
 def parse_address(text: str, warn: IO[str] | None = None) -> tuple[str, int]:
@@ -109,10 +204,11 @@ class _Client:
 
 
 class _Endpoint:
-    def __init__(self, name: str, framing: str, link: str):
+    def __init__(self, name: str, framing: str, link: str, model: LinkModel):
         self.name = name
         self.framing = framing  # "bt" or "nxt"
         self.link = link  # what brick.handle is told
+        self.model = model  # the latency applied to this endpoint's requests and replies
         self.client: _Client | None = None
         self.address = ""
 
@@ -121,14 +217,18 @@ class Server:
     """Serve ``brick`` on the chosen endpoints.  ``tcp`` / ``nxt_server`` are (host, port); port 0 picks one.
 
     ``endpoints`` maps "pty" / "tcp" / "nxt_server" to the path or "HOST:PORT" clients use (the ready-file content).
+    ``link`` is the latency: "auto" (default) gives each endpoint the model its wire implies (:data:`DEFAULT_LINKS`:
+    pty and tcp ``bluetooth``, nxt_server ``usb``), a model name or :class:`LinkModel` applies to all endpoints, and
+    a mapping such as ``{"pty": "none", "nxt_server": "bluetooth"}`` sets some (the others keep their default).
+    ``link_models`` tells what each endpoint got.
     ``trace`` (a path or a text file) receives one JSON line per telegram in and out.
     """
 
     def __init__(self, brick, pty: bool = False, tcp: tuple[str, int] | None = None,
-                 nxt_server: tuple[str, int] | None = None, link: str | LinkModel = "none",
+                 nxt_server: tuple[str, int] | None = None, link: LinkSpec = "auto",
                  trace: str | IO[str] | None = None, realtime: bool = True, log: IO[str] | None = None):
         self.brick = brick
-        self.model = link if isinstance(link, LinkModel) else get_link_model(link)
+        self.models: dict[str, LinkModel] = resolve_links(link)
         self._want = {"pty": pty, "tcp": tcp, "nxt_server": nxt_server}
         self._trace_spec = trace
         self._trace: IO[str] | None = None
@@ -152,6 +252,11 @@ class Server:
     def endpoints(self) -> dict[str, str]:
         return {name: ep.address for name, ep in self._endpoints.items()}
 
+    @property
+    def link_models(self) -> dict[str, str]:
+        """The latency model's name of each served endpoint."""
+        return {name: ep.model.name for name, ep in self._endpoints.items()}
+
     def address(self, name: str) -> tuple[str, int]:
         host, _, port = self._endpoints[name].address.rpartition(":")
         return host.strip("[]"), int(port)
@@ -174,7 +279,8 @@ class Server:
             if self._want["tcp"]:
                 self._listen("tcp", "bt", "bluetooth", self._want["tcp"])
             if self._want["nxt_server"]:
-                link = "bluetooth" if self.model.name == "bluetooth" else "usb"
+                # 0x98 is answered with the link the latency model stands for; "none" is no wire, say usb
+                link = "bluetooth" if self.models["nxt_server"].name == "bluetooth" else "usb"
                 self._listen("nxt_server", "nxt", link, self._want["nxt_server"])
         except BaseException:
             self._close_all()
@@ -231,7 +337,7 @@ class Server:
         tty.setraw(slave)
         os.set_blocking(master, False)
         self._pty_fds += [master, slave]
-        ep = _Endpoint("pty", "bt", "bluetooth")
+        ep = _Endpoint("pty", "bt", "bluetooth", self.models["pty"])
         ep.address = os.ttyname(slave)
         ep.client = _Client(ep, master, None, ep.address)
         self._endpoints["pty"] = ep
@@ -246,7 +352,7 @@ class Server:
         sock.listen(4)
         sock.setblocking(False)
         self._listeners.append(sock)
-        ep = _Endpoint(name, framing, link)
+        ep = _Endpoint(name, framing, link, self.models[name])
         bound = sock.getsockname()
         ep.address = f"[{bound[0]}]:{bound[1]}" if family == socket.AF_INET6 else f"{bound[0]}:{bound[1]}"
         self._endpoints[name] = ep
@@ -423,7 +529,8 @@ class Server:
                 self._request(client, event)
 
     def _request(self, client: _Client, telegram: bytes) -> None:
-        due = max(time.monotonic() + self.model.to_brick_ms(len(telegram)) / 1000.0, client.last_due)
+        model = client.endpoint.model
+        due = max(time.monotonic() + model.to_brick_ms(len(telegram)) / 1000.0, client.last_due)
         client.last_due = due
         self._schedule(due, lambda: self._handle(client, telegram))
 
@@ -433,7 +540,7 @@ class Server:
         if not reply or not client.alive:
             return
         reply = bytes(reply)
-        due = max(time.monotonic() + self.model.to_host_ms(len(reply)) / 1000.0, client.last_due)
+        due = max(time.monotonic() + client.endpoint.model.to_host_ms(len(reply)) / 1000.0, client.last_due)
         client.last_due = due
         self._schedule(due, lambda: self._send(client, reply))
 
@@ -481,6 +588,13 @@ class Server:
 
 # -- the command ---------------------------------------------------------------------------------------------------
 
+def _link_option(text: str) -> dict[str, str]:
+    try:
+        return parse_link(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="nxt-hil emulate", description="Serve a virtual NXT brick.")
     p.add_argument("--pty", action="store_true", help="serve on a pseudo-terminal (Bluetooth framing)")
@@ -488,7 +602,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--nxt-server", metavar="HOST:PORT", help="serve the nxt-server dialect (nxt-python socket)")
     p.add_argument("--config", metavar="FILE", help="brick configuration (TOML)")
     p.add_argument("--flash", metavar="DIR", help="directory persisting the brick's flash")
-    p.add_argument("--link", choices=("none", "usb", "bluetooth"), help="latency model (default: the config's)")
+    p.add_argument("--link", metavar="SPEC", action="append", type=_link_option, default=[],
+                   help="latency model: MODEL for every endpoint, or ENDPOINT=MODEL[,...] for some (repeatable); "
+                        "MODEL is none, usb, bluetooth or auto, ENDPOINT is pty, tcp or nxt-server. Default: the "
+                        "config's link if it sets one, else auto = what the wire implies (pty and tcp bluetooth, "
+                        "nxt-server usb)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the brick")
     p.add_argument("--trace", metavar="FILE", help="append every telegram in and out as JSON lines")
     p.add_argument("--ready-file", metavar="PATH", help="write the endpoints as JSON once they listen")
@@ -502,9 +620,22 @@ def _write_ready(path: str, endpoints: dict[str, Any]) -> None:
     os.replace(tmp, path)  # readers see the whole file or none
 
 
+def _config_link(path: str) -> str | None:
+    """The ``link`` a TOML configuration sets explicitly (BrickConfig cannot tell an explicit "none" from its
+    default, so the file is asked)."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    value = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("link")
+    return None if value is None else str(value)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     from . import BrickConfig, VirtualBrick
+    from .config import ConfigError
 
     if not (args.pty or args.tcp or args.nxt_server):
         args.pty = True
@@ -514,10 +645,23 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"nxt-hil emulate: {exc}", file=sys.stderr)
         return 2
-    config = BrickConfig.from_toml(args.config) if args.config else BrickConfig.default()
+    try:
+        config = BrickConfig.from_toml(args.config) if args.config else BrickConfig.default()
+    except (ConfigError, OSError) as exc:
+        print(f"nxt-hil emulate: {exc}", file=sys.stderr)
+        return 2
     if args.flash:
         config.flash_dir = args.flash
-    link = args.link or getattr(config, "link", "none") or "none"
+    # precedence: ENDPOINT=MODEL on the command line > MODEL on the command line > the config's link > the wire's
+    link: dict[str, str] = {}
+    configured = _config_link(args.config) if args.config else None
+    if configured is not None:
+        link["*"] = configured
+    try:
+        link.update(merge_links(args.link))
+        models = resolve_links(link)
+    except ValueError as exc:
+        parser.error(str(exc))
     brick = VirtualBrick(config, seed=args.seed)
     stop = threading.Event()
 
@@ -525,11 +669,11 @@ def main(argv: list[str] | None = None) -> int:
         stop.set()
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    server = Server(brick, pty=args.pty, tcp=tcp, nxt_server=nxt, link=link, trace=args.trace)
+    server = Server(brick, pty=args.pty, tcp=tcp, nxt_server=nxt, link=models, trace=args.trace)
     try:
         server.start()
         for name, where in server.endpoints.items():
-            print(f"nxt-hil emulate: {name} {where} (link model {link})", file=sys.stderr)
+            print(f"nxt-hil emulate: {name} {where} (link model {server.link_models[name]})", file=sys.stderr)
         if args.ready_file:
             _write_ready(args.ready_file, server.endpoints)
         while not stop.wait(0.5):
@@ -540,6 +684,89 @@ def main(argv: list[str] | None = None) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0
+
+
+# -- the served emulator as a child process (tests, tools) -------------------------------------------------------
+
+class ServedProcess:
+    """``python -m emulator.serve ARGS... --ready-file F`` in a child process, so the real-time brick has its own
+    interpreter (and GIL) instead of competing with the client under test.
+
+    ``with ServedProcess("--pty", "--nxt-server", "127.0.0.1:0", "--seed", "3") as served:`` waits (polling, up
+    to ``ready_timeout_s``) for the ready file, then ``served.endpoints`` / ``served.url("pty")`` tell where to
+    connect.  ``stop()`` sends SIGTERM and returns the exit status (0 when the server stopped cleanly, flash
+    flushed); leaving the ``with`` block stops it too.  ``log`` is the child's stderr (its start-up lines and notes).
+    """
+
+    def __init__(self, *args: str, ready_timeout_s: float = 20.0, env: Mapping[str, str] | None = None):
+        import subprocess
+        import tempfile
+
+        self._dir = tempfile.TemporaryDirectory(prefix="nxt-hil-serve-")
+        self.ready_file = Path(self._dir.name) / "ready.json"
+        self._log_path = Path(self._dir.name) / "serve.log"
+        self._log_file = open(self._log_path, "wb")  # noqa: SIM115 - closed in stop()
+        self.args = [sys.executable, "-m", "emulator.serve", *args, "--ready-file", str(self.ready_file)]
+        self.returncode: int | None = None
+        self.proc = subprocess.Popen(self.args, stdin=subprocess.DEVNULL, stdout=self._log_file,
+                                     stderr=subprocess.STDOUT, env=None if env is None else dict(env))
+        try:
+            self.endpoints: dict[str, str] = self._wait_ready(ready_timeout_s)
+        except BaseException:
+            self.stop()
+            self._dir.cleanup()
+            raise
+
+    def _wait_ready(self, timeout_s: float) -> dict[str, str]:
+        deadline = time.monotonic() + timeout_s
+        while not self.ready_file.exists():
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"emulator.serve exited with status {self.proc.returncode} before it was ready: "
+                                   f"{self.log.strip()[-2000:]}")
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"emulator.serve did not write its ready file within {timeout_s:g} s: "
+                                   f"{self.log.strip()[-2000:]}")
+            time.sleep(0.01)  # poll; the deadline bounds the wait
+        return json.loads(self.ready_file.read_text(encoding="utf-8"))
+
+    @property
+    def log(self) -> str:
+        try:
+            return self._log_path.read_text(encoding="utf-8", errors="replace")
+        except OSError:
+            return ""
+
+    def url(self, endpoint: str) -> str:
+        """The hil URL of an endpoint: ``serial:///dev/pts/N``, ``tcp://H:P`` or ``nxt-server://H:P``."""
+        scheme = {"pty": "serial", "tcp": "tcp", "nxt_server": "nxt-server"}[endpoint]
+        return f"{scheme}://{self.endpoints[endpoint]}"
+
+    def address(self, endpoint: str) -> tuple[str, int]:
+        host, _, port = self.endpoints[endpoint].rpartition(":")
+        return host.strip("[]"), int(port)
+
+    def stop(self, timeout_s: float = 10.0) -> int:
+        """SIGTERM, wait up to ``timeout_s`` (then SIGKILL); the exit status (negative: killed by that signal)."""
+        import subprocess
+
+        if self.returncode is None:
+            if self.proc.poll() is None:
+                self.proc.send_signal(signal.SIGTERM)
+                try:
+                    self.proc.wait(timeout_s)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait(timeout_s)
+            self.returncode = self.proc.returncode
+            self._log_file.close()
+        return self.returncode
+
+    def __enter__(self) -> ServedProcess:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+        self._dir.cleanup()
 
 
 if __name__ == "__main__":
