@@ -369,13 +369,14 @@ def fuzz_usb(c: Campaign, res: Result) -> None:
 
 
 class ServedEmulator:
-    """``python -m emulator.serve --pty --tcp 127.0.0.1:0 --nxt-server 127.0.0.1:0`` in a child process."""
+    """``python -m emulator.serve --pty --tcp 127.0.0.1:0 --nxt-server 127.0.0.1:0 --link none`` in a child process
+    (no latency model: the campaign is about what the emulator makes of its input, not about timing)."""
 
     def __init__(self, extra: list[str] | None = None, startup_timeout_s: float = 20.0):
         self.dir = tempfile.TemporaryDirectory(prefix="nxt-fuzz-")
         ready = Path(self.dir.name) / "ready.json"
         args = [sys.executable, "-m", "emulator.serve", "--pty", "--tcp", "127.0.0.1:0", "--nxt-server",
-                "127.0.0.1:0", "--ready-file", str(ready)] + (extra or [])
+                "127.0.0.1:0", "--link", "none", "--ready-file", str(ready)] + (extra or [])
         env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
         self.log = open(Path(self.dir.name) / "serve.log", "w+")  # noqa: SIM115
         self.proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=self.log, stderr=subprocess.STDOUT)

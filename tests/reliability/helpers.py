@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 from hil.brick import Brick
-from hil.errors import LinkClosed
+from hil.errors import LinkClosed, LinkError
 from hil.transports import open_transport
 
 
@@ -15,7 +15,14 @@ def connect_when_free(url: str, attempts: int = 100, pause_s: float = 0.01, **kw
     Bounded: at most ``attempts`` tries, ``pause_s`` apart."""
     last: Exception | None = None
     for _ in range(attempts):
-        t = open_transport(url)
+        try:
+            t = open_transport(url)
+        except LinkError as exc:  # nxt-server: the refusal arrives as the answer to the link-type query
+            if "busy" not in str(exc):
+                raise
+            last = exc
+            time.sleep(pause_s)
+            continue
         b = Brick(t, **kw)
         try:
             b.keep_alive()

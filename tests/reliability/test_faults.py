@@ -169,3 +169,21 @@ def test_corrupted_bytes_on_tcp_raise_only_link_or_status_errors(served) -> None
         assert _campaign(t, 30, timeout_s=0.5) == collections.Counter(ok=30)
     finally:
         t.close()
+
+
+@pytest.mark.xfail(strict=False, reason="(timing-dependent, so not strict) hil/transports/base.py Transport._resync "
+                   "always uses KeepAlive as the barrier: "
+                   "when the timeout is shorter than the round trip, the late reply of an earlier timed-out barrier "
+                   "satisfies the next one, and a late reply is then returned to a later request of the same opcode")
+def test_timeouts_shorter_than_the_link_never_pair_wrong_replies(brick) -> None:
+    import io
+
+    from emulator.serve import Server
+
+    with Server(brick, tcp=("127.0.0.1", 0), link="bluetooth", log=io.StringIO()) as server:
+        t = open_transport(f"tcp://{server.endpoints['tcp']}")
+        try:
+            seen = _campaign(t, 60, timeout_s=0.03)  # a Bluetooth round trip is ~60 ms
+        finally:
+            t.close()
+    assert seen["wrong"] == 0, seen

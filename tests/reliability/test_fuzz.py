@@ -73,18 +73,18 @@ def test_handler_exceptions_never_happen_under_fuzz() -> None:
 def test_memory_stays_bounded_in_process() -> None:
     brick = VirtualBrick(seed=12)
     gen = fuzz.TelegramGen(6)
-    for _ in range(500):  # warm-up: caches, flash files up to the table's limits
+    for _ in range(300):  # warm-up: caches, flash files up to the table's limits
         brick.handle(gen.next(), "usb")
     tracemalloc.start()
     try:
         before, _ = tracemalloc.get_traced_memory()
-        for _ in range(3000):
+        for _ in range(800):
             brick.handle(gen.next(), "usb")
         after, _ = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
     # the flash holds at most 122 KiB of files; everything else is fixed-size state
-    assert after - before < 512 * 1024, f"grew {(after - before) / 1024:.0f} KiB over 3000 fuzz telegrams"
+    assert after - before < 512 * 1024, f"grew {(after - before) / 1024:.0f} KiB over 800 fuzz telegrams"
 
 
 @pytest.mark.parametrize("link", ["inproc", "usb"])

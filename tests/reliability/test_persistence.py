@@ -28,8 +28,8 @@ class Served:
             ready.unlink()
         env = dict(os.environ, PYTHONPATH=str(REPO))
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "emulator.serve", "--flash", str(flash), "--tcp", "127.0.0.1:0",
-             "--ready-file", str(ready)], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            [sys.executable, "-m", "emulator.serve", "--flash", str(flash), "--tcp", "127.0.0.1:0", "--link",
+             "none", "--ready-file", str(ready)], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         deadline = time.monotonic() + 20
         while not ready.exists():
             assert self.proc.poll() is None, self.proc.stderr.read().decode()
@@ -53,7 +53,8 @@ def _payload(rng: random.Random, i: int) -> bytes:
 def test_sigkill_during_uploads_never_leaves_a_torn_file(tmp_path: Path, seed: int) -> None:
     rng = random.Random(seed)
     flash, ready = tmp_path / "flash", tmp_path / "ready.json"
-    complete: dict[str, bytes] = {}
+    complete: dict[str, bytes] = {}  # uploads whose Close was answered
+    attempted: dict[str, bytes] = {}  # every upload started (the last may have been closed, unanswered)
     for life in range(3):
         served = Served(flash, ready)
         # odd lives: killed right after the n-th Write was answered; even lives: at a random wall-clock moment,
@@ -76,6 +77,7 @@ def test_sigkill_during_uploads_never_leaves_a_torn_file(tmp_path: Path, seed: i
             for i in range(40):
                 name = f"f{life}_{i}.rxe"
                 data = _payload(rng, i)
+                attempted[name] = data
                 b.upload(data, name, progress)
                 complete[name] = data
         except LinkError:
@@ -91,8 +93,9 @@ def test_sigkill_during_uploads_never_leaves_a_torn_file(tmp_path: Path, seed: i
         with Brick(open_transport(again.url), timeout_s=2.0) as check:
             visible = {f.name: f.size_bytes for f in check.list_files()}
             for name, size in visible.items():
-                assert name in complete, f"{name} ({size} B) is visible but its upload never completed"
-                assert check.download(name) == complete[name], f"{name} differs from what was uploaded"
+                assert name in attempted, f"{name} ({size} B) is visible but was never uploaded"
+                # visible means whole: a kill between the brick's Close and its reply leaves a complete file
+                assert check.download(name) == attempted[name], f"{name} ({size} B) differs from what was uploaded"
             missing = set(complete) - set(visible)
             # an upload is complete once Close was answered; a kill just after the answer may lose nothing else
             assert not missing, f"completed uploads lost: {sorted(missing)}"
