@@ -1,9 +1,9 @@
 """Acceptance: unmodified nxt-python 3.5.1 drives the emulator over its devfile (pty), socket (nxt-server) and usb
-(pyusb inside ``emulator.usb.plug()``) backends — one suite, three links."""
+(pyusb inside ``emulator.usb.plug()``) backends — one suite, three links (fixtures in conftest.py: the served
+backends run the emulator in its own process with the wire's link model)."""
 
 from __future__ import annotations
 
-import contextlib
 import time
 
 import pytest
@@ -14,58 +14,30 @@ import nxt.motor  # noqa: E402
 import nxt.sensor  # noqa: E402
 import nxt.sensor.generic  # noqa: E402
 
-from emulator import VirtualBrick  # noqa: E402
-from emulator.serve import Server  # noqa: E402
-from emulator.usb import plug  # noqa: E402
-
-BACKENDS = ["devfile", "socket", "usb"]
 DISPLAY_MODULE_ID = 0x000A0001
 DISPLAY_SCREEN_OFFSET = 119
+# Wall-clock bounds of the waits below: generous, they only end a test that hangs; what is measured is in brick
+# time (usb backend) or in the served brick's own real-time pacing (devfile, socket).
+WALL_LIMIT_FACTOR = 5.0
 
 
-@contextlib.contextmanager
-def nxt_python_brick(backend: str, brick: VirtualBrick):
-    if backend == "devfile":
-        with Server(brick, pty=True, link="bluetooth") as server:
-            b = nxt_locator.find(backends=["devfile"], filename=server.endpoints["pty"])
-            yield b
-            b.close()
-    elif backend == "socket":
-        with Server(brick, nxt_server=("127.0.0.1", 0), link="usb") as server:
-            host, port = server.address("nxt_server")
-            b = nxt_locator.find(backends=["socket"], server_host=host, server_port=port)
-            yield b
-            b.close()
-    else:
-        brick.start_realtime()
-        try:
-            with plug(brick):
-                b = nxt_locator.find(backends=["usb"])
-                yield b
-                b.close()
-        finally:
-            brick.stop_realtime()
+def _sleep(clock, seconds: float) -> None:
+    """Let ``seconds`` of brick time pass (on the wall clock when the brick is in another process)."""
+    if clock.kind == "wall":
+        time.sleep(seconds)
+        return
+    end = clock.monotonic() + seconds
+    wall_end = time.monotonic() + WALL_LIMIT_FACTOR * seconds + 1.0
+    while clock.monotonic() < end:
+        assert time.monotonic() < wall_end, f"the brick's clock did not advance {seconds} s"
+        time.sleep(0.005)
 
 
-@pytest.fixture(params=BACKENDS)
-def vbrick(request):
-    brick = VirtualBrick(seed=5)
-    yield brick
-    if brick.realtime:
-        brick.stop_realtime()
-    brick.close()
-
-
-@pytest.fixture
-def b(request, vbrick):
-    with nxt_python_brick(request.node.callspec.params["vbrick"], vbrick) as brick:
-        yield brick
-
-
-def _until(predicate, timeout_s: float, what: str):
-    """Bounded wait on the brick's real-time clock (the motor needs time to turn)."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
+def _until(clock, predicate, timeout_s: float, what: str):
+    """Bounded wait for ``predicate`` within ``timeout_s`` of brick time (the motor needs time to turn)."""
+    deadline = clock.monotonic() + timeout_s
+    wall_deadline = time.monotonic() + WALL_LIMIT_FACTOR * timeout_s
+    while clock.monotonic() < deadline and time.monotonic() < wall_deadline:
         value = predicate()
         if value:
             return value
@@ -90,38 +62,38 @@ def test_battery_and_tone(b):
     b.keep_alive()
 
 
-def test_motor_run_brake_idle(b):
+def test_motor_run_brake_idle(b, clock):
     m = b.get_motor(nxt.motor.Port.A)
     start = m.get_tacho().tacho_count
     m.run(100)
-    _until(lambda: m.get_tacho().tacho_count - start > 200, 3.0, "200° of rotation at full power")
+    _until(clock, lambda: m.get_tacho().tacho_count - start > 200, 3.0, "200° of rotation at full power")
     at_brake = m.get_tacho().tacho_count
     m.brake()  # power 0, speed-regulated, RUNNING: the regulator pulls the rotor back to where it was told to stop
     readings = [m.get_tacho().tacho_count]
 
     def settled():
-        time.sleep(0.1)
+        _sleep(clock, 0.1)
         readings.append(m.get_tacho().tacho_count)
         return abs(readings[-1] - readings[-2]) <= 2
 
-    _until(settled, 4.0, "the braked motor coming to rest")
+    _until(clock, settled, 4.0, "the braked motor coming to rest")
     a = readings[-1]
     # it overshoots while braking (by how much depends on the link's latency), then holds near the stop point
     assert abs(a - at_brake) <= 300
-    time.sleep(0.3)
+    _sleep(clock, 0.3)
     assert abs(m.get_tacho().tacho_count - a) <= 2  # braked: it holds
     m.run(-60)
-    _until(lambda: m.get_tacho().tacho_count < a - 100, 3.0, "backwards rotation")
+    _until(clock, lambda: m.get_tacho().tacho_count < a - 100, 3.0, "backwards rotation")
     m.idle()
     state = b.get_output_state(nxt.motor.Port.A)
     assert state[1] == 0  # power 0 after idle
 
 
-def test_motor_turn_follows_physics(b):
+def test_motor_turn_follows_physics(b, clock):
     m = b.get_motor(nxt.motor.Port.B)
     start = m.get_tacho().tacho_count
     m.turn(80, 360, brake=True)
-    time.sleep(0.2)
+    _sleep(clock, 0.2)
     moved = m.get_tacho().tacho_count - start
     assert 330 <= moved <= 540  # nxt-python stops within its latency threshold; the rotor coasts a little
     m.idle()

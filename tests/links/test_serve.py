@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -14,7 +15,7 @@ from pathlib import Path
 import pytest
 from links_helpers import Wrapped
 
-from emulator.serve import Server, main, parse_address
+from emulator.serve import DEFAULT_LINKS, ServedProcess, Server, main, parse_address, parse_link, resolve_links
 from hil.errors import LinkClosed
 from hil.transports import open_transport
 from nxt_proto import codec
@@ -106,6 +107,106 @@ def test_replies_are_held_back_by_the_link_model_without_blocking_others(brick):
         assert time.monotonic() - t0 >= 0.060  # two 30 ms turnarounds
         slow.close()
         other.close()
+
+
+def _round_trip_s(t, n: int = 3) -> float:
+    best = float("inf")
+    for _ in range(n):
+        t0 = time.monotonic()
+        _fw(t)
+        best = min(best, time.monotonic() - t0)
+    return best
+
+
+def test_each_endpoint_defaults_to_the_model_its_wire_implies(brick):
+    """No link given: pty and tcp (Bluetooth framing) get the bluetooth model, nxt-server usb (and says so)."""
+    with Server(brick, pty=True, tcp=("127.0.0.1", 0), nxt_server=("127.0.0.1", 0)) as server:
+        assert server.link_models == {"pty": "bluetooth", "tcp": "bluetooth", "nxt_server": "usb"} == DEFAULT_LINKS
+        with open_transport(f"tcp://{server.endpoints['tcp']}") as t:
+            assert _round_trip_s(t) >= 0.060  # two 30 ms turnarounds
+        with open_transport(f"serial://{server.endpoints['pty']}") as t:
+            assert _round_trip_s(t) >= 0.060
+        with open_transport(f"nxt-server://{server.endpoints['nxt_server']}") as t:
+            assert t.link == "usb"
+            assert 0.002 <= _round_trip_s(t) < 0.050  # 1 ms + a packet each way, far below Bluetooth
+
+
+def test_link_overrides_all_or_some_endpoints(brick):
+    with Server(brick, tcp=("127.0.0.1", 0), nxt_server=("127.0.0.1", 0), link="none") as server:
+        assert server.link_models == {"tcp": "none", "nxt_server": "none"}
+        with open_transport(f"tcp://{server.endpoints['tcp']}") as t:
+            assert _round_trip_s(t) < 0.030
+        with open_transport(f"nxt-server://{server.endpoints['nxt_server']}") as t:
+            assert t.link == "usb"  # no latency is no wire: 0x98 still says usb
+    with Server(brick, pty=True, tcp=("127.0.0.1", 0), nxt_server=("127.0.0.1", 0),
+                link={"nxt-server": "bluetooth", "tcp": "usb"}) as server:
+        assert server.link_models == {"pty": "bluetooth", "tcp": "usb", "nxt_server": "bluetooth"}
+        with open_transport(f"nxt-server://{server.endpoints['nxt_server']}") as t:
+            assert t.link == "bluetooth" and (t.max_read, t.max_write) == (118, 118)
+            assert _round_trip_s(t) >= 0.060
+        with open_transport(f"tcp://{server.endpoints['tcp']}") as t:
+            assert _round_trip_s(t) < 0.050
+
+
+def test_link_specifications():
+    assert parse_link("bluetooth") == {"*": "bluetooth"}
+    assert parse_link(" USB ") == {"*": "usb"}
+    assert parse_link("pty=none,nxt-server=bluetooth") == {"pty": "none", "nxt_server": "bluetooth"}
+    assert parse_link("tcp=auto") == {"tcp": "auto"}
+    named = {k: m.name for k, m in resolve_links({"*": "none", "nxt_server": "auto"}).items()}
+    assert named == {"pty": "none", "tcp": "none", "nxt_server": "usb"}
+    assert {k: m.name for k, m in resolve_links("auto").items()} == DEFAULT_LINKS
+    for bad, message in [("fast", "unknown link model 'fast'"), ("pty=fast", "unknown link model 'fast'"),
+                         ("usb=pty", "unknown endpoint 'usb'"), ("pty=", "expected ENDPOINT=MODEL"),
+                         ("none,usb", "ENDPOINT=MODEL pairs"), ("", "empty"),
+                         ("pty=none,pty=usb", "two different models")]:
+        with pytest.raises(ValueError, match=message):
+            parse_link(bad)
+    with pytest.raises(ValueError, match="unknown endpoint"):
+        resolve_links({"serial": "usb"})
+    with pytest.raises(ValueError, match="unknown link model"):
+        Server(None, tcp=("127.0.0.1", 0), link="bt")
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--link", "pty=warp"], "argument --link: 'pty=warp'|unknown link model 'warp'"),
+    (["--link", "pty=none", "--link", "pty=usb"], "endpoint pty given two different models"),
+    (["--link", "modem=usb"], "unknown endpoint 'modem'"),
+])
+def test_command_line_rejects_bad_link_specs_clearly(argv, message, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: nxt-hil emulate" in err and re.search(message, err), err
+
+
+def test_command_line_link_precedence(tmp_path):
+    """An explicit link in the config applies to every endpoint; ENDPOINT=MODEL on the command line beats it;
+    the start-up lines say which model each endpoint got."""
+    config = tmp_path / "brick.toml"
+    config.write_text('link = "none"\n', encoding="utf-8")
+    with ServedProcess("--pty", "--tcp", ":0", "--nxt-server", ":0", "--config", str(config),
+                       "--link", "nxt-server=bluetooth") as served:
+        log = served.log
+        assert f"pty {served.endpoints['pty']} (link model none)" in log
+        assert f"tcp {served.endpoints['tcp']} (link model none)" in log
+        assert f"nxt_server {served.endpoints['nxt_server']} (link model bluetooth)" in log
+        with open_transport(served.url("nxt_server")) as t:
+            assert t.link == "bluetooth"
+        with open_transport(served.url("tcp")) as t:
+            assert _round_trip_s(t) < 0.030
+        assert served.stop() == 0
+    with ServedProcess("--tcp", ":0", "--nxt-server", ":0") as served:  # no config, no --link: the wires' models
+        assert "(link model bluetooth)" in served.log and "(link model usb)" in served.log
+        with open_transport(served.url("nxt_server")) as t:
+            assert t.link == "usb"
+        assert served.stop() == 0
+
+
+def test_served_process_reports_a_failed_start():
+    with pytest.raises(RuntimeError, match="(?s)exited with status 2 before it was ready.*unknown link model 'warp'"):
+        ServedProcess("--tcp", ":0", "--link", "warp")
 
 
 def test_parse_address(capsys):
