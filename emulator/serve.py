@@ -45,7 +45,7 @@ import time
 import tty
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
-from typing import IO, Any, Union
+from typing import IO, Any
 
 from nxt_proto.framing import (
     MAX_BT_REQUEST,
@@ -73,7 +73,7 @@ ENDPOINTS = ("pty", "tcp", "nxt_server")
 DEFAULT_LINKS: dict[str, str] = {"pty": "bluetooth", "tcp": "bluetooth", "nxt_server": "usb"}
 #: ``link=`` of :class:`Server`: "auto" (each endpoint's default), one model for all, or endpoint → model
 #: (missing endpoints and "auto" values take their default).
-LinkSpec = Union[str, LinkModel, Mapping[str, Union[str, LinkModel]]]
+LinkSpec = str | LinkModel | Mapping[str, str | LinkModel]
 
 _ENDPOINT_ALIASES = {"pty": "pty", "tcp": "tcp", "nxt_server": "nxt_server", "nxt-server": "nxt_server"}
 
@@ -694,11 +694,13 @@ class ServedProcess:
 
     ``with ServedProcess("--pty", "--nxt-server", "127.0.0.1:0", "--seed", "3") as served:`` waits (polling, up
     to ``ready_timeout_s``) for the ready file, then ``served.endpoints`` / ``served.url("pty")`` tell where to
-    connect.  ``stop()`` sends SIGTERM and returns the exit status (0 when the server stopped cleanly, flash
-    flushed); leaving the ``with`` block stops it too.  ``log`` is the child's stderr (its start-up lines and notes).
+    connect (``wait=False`` returns at once: start several, then ``wait_ready()``).  ``stop()`` sends SIGTERM and
+    returns the exit status (0 when the server stopped cleanly, flash flushed); leaving the ``with`` block stops it
+    too.  ``log`` is the child's stderr (its start-up lines and notes).
     """
 
-    def __init__(self, *args: str, ready_timeout_s: float = 20.0, env: Mapping[str, str] | None = None):
+    def __init__(self, *args: str, ready_timeout_s: float = 20.0, env: Mapping[str, str] | None = None,
+                 wait: bool = True):
         import subprocess
         import tempfile
 
@@ -708,26 +710,39 @@ class ServedProcess:
         self._log_file = open(self._log_path, "wb")  # noqa: SIM115 - closed in stop()
         self.args = [sys.executable, "-m", "emulator.serve", *args, "--ready-file", str(self.ready_file)]
         self.returncode: int | None = None
+        self._endpoints: dict[str, str] | None = None
+        self._deadline = time.monotonic() + ready_timeout_s
+        self._timeout_s = ready_timeout_s
         self.proc = subprocess.Popen(self.args, stdin=subprocess.DEVNULL, stdout=self._log_file,
                                      stderr=subprocess.STDOUT, env=None if env is None else dict(env))
+        if wait:
+            self.wait_ready()
+
+    def wait_ready(self) -> dict[str, str]:
+        """Wait (bounded by ``ready_timeout_s`` from the start) for the ready file; the endpoints.  With
+        ``wait=False`` the constructor returns at once and this (or ``endpoints``) waits later."""
+        if self._endpoints is not None:
+            return self._endpoints
         try:
-            self.endpoints: dict[str, str] = self._wait_ready(ready_timeout_s)
+            while not self.ready_file.exists():
+                if self.proc.poll() is not None:
+                    raise RuntimeError(f"emulator.serve exited with status {self.proc.returncode} before it was "
+                                       f"ready: {self.log.strip()[-2000:]}")
+                if time.monotonic() > self._deadline:
+                    raise TimeoutError(f"emulator.serve did not write its ready file within {self._timeout_s:g} s: "
+                                       f"{self.log.strip()[-2000:]}")
+                time.sleep(0.01)  # poll; the deadline bounds the wait
+            self._endpoints = json.loads(self.ready_file.read_text(encoding="utf-8"))
         except BaseException:
             self.stop()
             self._dir.cleanup()
             raise
+        return self._endpoints
 
-    def _wait_ready(self, timeout_s: float) -> dict[str, str]:
-        deadline = time.monotonic() + timeout_s
-        while not self.ready_file.exists():
-            if self.proc.poll() is not None:
-                raise RuntimeError(f"emulator.serve exited with status {self.proc.returncode} before it was ready: "
-                                   f"{self.log.strip()[-2000:]}")
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"emulator.serve did not write its ready file within {timeout_s:g} s: "
-                                   f"{self.log.strip()[-2000:]}")
-            time.sleep(0.01)  # poll; the deadline bounds the wait
-        return json.loads(self.ready_file.read_text(encoding="utf-8"))
+    @property
+    def endpoints(self) -> dict[str, str]:
+        """"pty" / "tcp" / "nxt_server" → the path or HOST:PORT (the ready file's content)."""
+        return self.wait_ready()
 
     @property
     def log(self) -> str:

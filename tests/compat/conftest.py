@@ -4,7 +4,8 @@
   ``--nxt-server 127.0.0.1:0``, :class:`emulator.serve.ServedProcess`) with the link models those wires imply
   (pty → bluetooth, nxt-server → usb).  The real-time brick then has its own interpreter and does not compete for
   the GIL with nxt-python, so the timing the client sees is the link's, not this process's load.  Teardown sends
-  SIGTERM and checks the exit status is 0 (flash flushed, a clean stop).
+  SIGTERM and checks the exit status is 0 (flash flushed, a clean stop).  Each test gets a fresh process; the next
+  one is started while the current test runs (``_Spares``), which hides the ~0.3 s start-up of the interpreter.
 - ``usb``: nxt-python's pyusb backend finds the brick through ``emulator.usb.plug`` — in process by design (pyusb
   has to load our backend), with the ``usb`` link model applied in real time.
 """
@@ -31,15 +32,43 @@ class Clock:
     kind: str
 
 
+SERVED_ARGS = {"devfile": ("--pty", "--seed", str(SEED)),
+               "socket": ("--nxt-server", "127.0.0.1:0", "--seed", str(SEED))}
+
+
+class _Spares:
+    """One started, unused served process per backend, so a test never waits for an interpreter to start."""
+
+    def __init__(self) -> None:
+        self._spare: dict[str, object] = {}
+
+    def take(self, backend: str):
+        from emulator.serve import ServedProcess
+
+        served = self._spare.pop(backend, None) or ServedProcess(*SERVED_ARGS[backend])
+        self._spare[backend] = ServedProcess(*SERVED_ARGS[backend], wait=False)  # starts while this test runs
+        served.wait_ready()
+        return served
+
+    def close(self) -> None:
+        for served in self._spare.values():
+            served.__exit__(None, None, None)
+        self._spare.clear()
+
+
+_spares = _Spares()
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    _spares.close()
+
+
 @contextlib.contextmanager
 def nxt_python_brick(backend: str) -> Iterator[tuple[object, Clock]]:
     import nxt.locator
 
-    from emulator.serve import ServedProcess
-
     if backend in ("devfile", "socket"):
-        args = ["--pty"] if backend == "devfile" else ["--nxt-server", "127.0.0.1:0"]
-        with ServedProcess(*args, "--seed", str(SEED)) as served:
+        with _spares.take(backend) as served:
             if backend == "devfile":
                 b = nxt.locator.find(backends=["devfile"], filename=served.endpoints["pty"])
             else:
