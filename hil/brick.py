@@ -7,8 +7,10 @@ restated here.  A request sent with ``reply=False`` goes through ``transport.sen
 Safety: leaving ``with Brick(...)`` (normally, by an exception or by KeyboardInterrupt) stops every motor the session
 started — first "off with brake" (power 0, MOTORON|BRAKE, RUNNING: the firmware brakes only while RUNNING, §6),
 held for ``brake_hold_s`` so the motor actually stops, then coast (mode 0, RunState IDLE) so no current is left
-flowing into a stalled motor — and closes the transport.  :func:`install_signal_handlers` turns SIGTERM into the same
-clean exit.
+flowing into a stalled motor — and closes the transport.  Entering a ``with Brick(...)`` block in the main thread
+also turns SIGTERM into the same clean exit (SystemExit 143) while the block runs, when SIGTERM still has its
+default handler (a handler the program installed itself is left alone); the default comes back when the last such
+block ends.  :func:`install_signal_handlers` does the same for code that does not use ``with``.
 """
 
 from __future__ import annotations
@@ -140,11 +142,20 @@ class Brick:
         with self._lock:
             if self._closed:
                 raise RuntimeError(f"{cmd.name}: the brick session on {self.url} is closed")
+            if cmd.name == "SetOutputState":
+                self._note_started(fields)
             self._maybe_keep_alive(cmd)
             data = self._transact(telegram, reply, timeout_s)
         if not reply:
             return None
         return codec.decode_reply(data, cmd)
+
+    def _note_started(self, fields: dict[str, Any]) -> None:
+        # Remembered *before* sending: the brick acts on a telegram whose reply is then lost (a time-out) or whose
+        # wait is interrupted, and a port stopped needlessly costs nothing while one left running is the hazard.
+        if int(fields.get("power", 0)) or int(fields.get("mode", 0)) & OutputMode.MOTORON:
+            p = int(fields["port"])
+            self._started_ports.update((0, 1, 2) if p == OutputPort.ALL else (p,))
 
     def _transact(self, telegram: bytes, reply: bool, timeout_s: float | None) -> bytes | None:
         clock = self.clock
@@ -216,8 +227,6 @@ class Brick:
         self.call("SetOutputState", port=p, power=int(power), mode=int(mode), regulation_mode=int(regulation_mode),
                   turn_ratio=int(turn_ratio), run_state=int(run_state), tacho_limit_deg=int(tacho_limit_deg),
                   reply=reply)
-        if power or int(mode) & OutputMode.MOTORON:
-            self._started_ports.update((0, 1, 2) if p == OutputPort.ALL else (p,))
 
     def set_input_mode(self, port: int | str, sensor_type: int, sensor_mode: int, *, reply: bool = True) -> None:
         self.call("SetInputMode", port=port_number(port, output=False), sensor_type=int(sensor_type),
@@ -499,10 +508,14 @@ class Brick:
         return self._closed
 
     def __enter__(self) -> Brick:
+        _SIGTERM_GUARD.enter()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.close()
+        try:
+            self.close()
+        finally:
+            _SIGTERM_GUARD.exit()
 
     def __repr__(self) -> str:
         return f"<Brick {self.url}{' closed' if self._closed else ''}>"
@@ -527,14 +540,54 @@ class _Terminated(SystemExit):
     """SIGTERM, turned into an exception so ``with`` blocks and ``finally`` clauses run (exit code 143)."""
 
 
+def _on_term(signum: int, frame: object) -> None:
+    raise _Terminated(128 + signum)
+
+
+class _SigtermGuard:
+    """SIGTERM → :class:`_Terminated` while at least one ``with Brick(...)`` block is open in the main thread.
+
+    Signal dispositions belong to the process, so this is the one process-wide piece of state: a count of open
+    blocks.  It installs its handler only over SIG_DFL (a program's own handler wins) and puts SIG_DFL back when
+    the last block ends — unless someone replaced the handler meanwhile, which is then theirs to keep.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._depth = 0
+        self._installed = False
+
+    @staticmethod
+    def _main_thread() -> bool:
+        return threading.current_thread() is threading.main_thread()
+
+    def enter(self) -> None:
+        if not self._main_thread():
+            return
+        with self._lock:
+            self._depth += 1
+            if self._depth == 1 and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+                signal.signal(signal.SIGTERM, _on_term)
+                self._installed = True
+
+    def exit(self) -> None:
+        if not self._main_thread():
+            return
+        with self._lock:
+            self._depth = max(0, self._depth - 1)
+            if self._depth == 0 and self._installed:
+                self._installed = False
+                if signal.getsignal(signal.SIGTERM) is _on_term:
+                    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+_SIGTERM_GUARD = _SigtermGuard()
+
+
 def install_signal_handlers() -> Callable[[], None]:
     """Make SIGTERM raise SystemExit(143) in the main thread, so leaving ``with hil.connect(...)`` stops the motors
     exactly as on Ctrl-C.  Returns a function that restores the previous handler. A no-op outside the main thread."""
     if threading.current_thread() is not threading.main_thread():
         return lambda: None
-
-    def _on_term(signum: int, frame: object) -> None:
-        raise _Terminated(128 + signum)
-
     previous = signal.signal(signal.SIGTERM, _on_term)
     return lambda: signal.signal(signal.SIGTERM, previous)
