@@ -23,7 +23,7 @@ import numpy as np
 from nxt_proto.constants import ModuleId, OutputMode, RunState
 
 from .clock import RealTimeClock, VirtualClock
-from .comm import Comm
+from .comm import Comm, seeded_bt_address
 from .command import CommandModule, Context
 from .config import BrickConfig, build_world
 from .display import Display
@@ -71,8 +71,7 @@ class VirtualBrick:
         self.power_offs: list[int] = []
         address = self.config.bt_address
         if address is None:
-            tail = self.rng.integers(0, 256, size=3)
-            address = "00:16:53:" + ":".join(f"{int(b):02X}" for b in tail)
+            address = seeded_bt_address(self.rng)
         self.world = build_world(self.config, self.rng)
         self.clock: VirtualClock | RealTimeClock = VirtualClock(self)
         self._realtime: RealTimeClock | None = None

@@ -19,20 +19,29 @@ Decisions where the reference is silent (docs/deviations.md):
 from __future__ import annotations
 
 from nxt_proto import codec
+from nxt_proto.commands import BY_NAME
 from nxt_proto.constants import BOOT_MAGIC, BRICK_NAME_MAX_CHARS
+from nxt_proto.status import Status
 
-__all__ = ["Comm", "bt_address_bytes"]
+__all__ = ["Comm", "bt_address_bytes", "seeded_bt_address", "LEGO_OUI"]
 
-UNDEFINED = 0x8A
-OUT_OF_RANGE = 0xC0
+LEGO_OUI = "00:16:53"
 BT_DEVICE_TABLE = 30
-BT_CONNECTIONS = 4
+#: Bluetooth connection slots: as many as GetDeviceInfo reports link qualities for (the table's array).
+BT_CONNECTIONS = next(s.con.count for s in BY_NAME["GetDeviceInfo"].reply_fields if s.name == "link_quality")
+#: protocol 1.124, firmware 1.29 (§3): bytes 7C 01 1D 01 — what nxt-python and NXT-G expect of a 1.29 brick
+FIRMWARE_VERSION = (0x7C, 0x01, 0x1D, 0x01)
 _MAGIC = BOOT_MAGIC.rstrip(b"\0").decode("ascii")
 
 
 def bt_address_bytes(address: str) -> bytes:
     """``"00:16:53:01:02:03"`` → the 7-byte field (6 bytes + 0)."""
     return bytes(int(part, 16) for part in address.split(":")) + b"\0"
+
+
+def seeded_bt_address(rng) -> str:
+    """LEGO's OUI and three bytes drawn from ``rng`` (a ``numpy.random.Generator``)."""
+    return LEGO_OUI + "".join(f":{int(b):02X}" for b in rng.integers(0, 256, size=3))
 
 
 def _printable(name: str) -> str:
@@ -45,7 +54,7 @@ class Comm:
         self.bt_address = bt_address.upper()
         self._address = bt_address_bytes(self.bt_address)
         self.brick = brick
-        self.link_quality = [0, 0, 0, 0]
+        self.link_quality = [0] * BT_CONNECTIONS
         #: poll buffers 0 (USB) and 1 (high speed); a brick program fills them
         self.poll_buffers: list[bytearray] = [bytearray(), bytearray()]
         self.boot_requests = 0
@@ -65,8 +74,7 @@ class Comm:
 
     # -- handlers ---------------------------------------------------------------------------------------
     def GetFirmwareVersion(self, msg, ctx):
-        # protocol 1.124, firmware 1.29 (§3): bytes 7C 01 1D 01
-        return codec.GetFirmwareVersionReply(0x7C, 0x01, 0x1D, 0x01)
+        return codec.GetFirmwareVersionReply(*FIRMWARE_VERSION)
 
     def GetDeviceInfo(self, msg, ctx):
         return codec.GetDeviceInfoReply(self.name, self._address, list(self.link_quality), self.free_flash())
@@ -83,7 +91,7 @@ class Comm:
 
     def BTGetContactName(self, msg, ctx):
         if msg.index >= BT_DEVICE_TABLE:
-            return OUT_OF_RANGE
+            return Status.OUT_OF_RANGE
         return codec.BTGetContactNameReply(0, "")
 
     def BTGetConnCount(self, msg, ctx):
@@ -91,17 +99,17 @@ class Comm:
 
     def BTGetConnName(self, msg, ctx):
         if msg.index >= BT_CONNECTIONS:
-            return OUT_OF_RANGE
+            return Status.OUT_OF_RANGE
         return codec.BTGetConnNameReply(0, "")
 
     def PollCommandLength(self, msg, ctx):
         if msg.buffer > 1:
-            return UNDEFINED
+            return Status.UNDEFINED_ERROR
         return codec.PollCommandLengthReply(msg.buffer, min(len(self.poll_buffers[msg.buffer]), 0xFF))
 
     def PollCommand(self, msg, ctx):
         if msg.buffer > 1 or msg.count > ctx.limits.poll_max:
-            return UNDEFINED
+            return Status.UNDEFINED_ERROR
         buf = self.poll_buffers[msg.buffer]
         data = bytes(buf[:msg.count])
         del buf[:msg.count]
@@ -109,7 +117,7 @@ class Comm:
 
     def Boot(self, msg, ctx):
         if not ctx.limits.usb or msg.magic != _MAGIC:
-            return UNDEFINED
+            return Status.UNDEFINED_ERROR
         self.boot_requests += 1
         if ctx.brick is not None:
             ctx.brick.enter_samba()
@@ -117,7 +125,7 @@ class Comm:
 
     def BluetoothFactoryReset(self, msg, ctx):
         if not ctx.limits.usb:
-            return UNDEFINED
+            return Status.UNDEFINED_ERROR
         self.factory_resets += 1
         return None
 

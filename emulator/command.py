@@ -27,19 +27,35 @@ from typing import Any
 from nxt_proto import codec
 from nxt_proto.codec import REPLIES, REQUESTS, decode_request
 from nxt_proto.commands import COMMANDS, Command
-from nxt_proto.status import ProtocolError
+from nxt_proto.constants import (
+    BT_EXTENDED_READ_MAX,
+    BT_IOMAP_READ_MAX,
+    BT_POLL_MAX,
+    NO_REPLY_BIT,
+    USB_IOMAP_READ_MAX,
+    USB_POLL_MAX,
+    USB_READ_MAX,
+    TelegramType,
+)
+from nxt_proto.status import ProtocolError, Status
 
 __all__ = ["Context", "CommandModule", "LinkLimits", "LINK_LIMITS", "UNKNOWN_DIRECT", "UNDEFINED_SYSTEM",
            "SHORT_DIRECT", "SHORT_SYSTEM", "INTERNAL_DIRECT", "INTERNAL_SYSTEM"]
 
 log = logging.getLogger("emulator.command")
 
-UNKNOWN_DIRECT = 0xBE  #: §2: reserved/unknown direct opcode
-UNDEFINED_SYSTEM = 0x8A  #: §3 Emulator decision: system opcode without a handler
-SHORT_DIRECT = 0xC0  #: §2 Emulator decision: short telegram
-SHORT_SYSTEM = 0x8A  #: our decision for short system telegrams (no loader code says "too short")
-INTERNAL_DIRECT = 0xBF  #: our decision: a handler raised (the firmware never returns 0xBF)
-INTERNAL_SYSTEM = 0x8A
+# Which status answers which failure is decided here, once; the codes themselves live in nxt_proto.status.
+UNKNOWN_DIRECT = Status.UNKNOWN_OPCODE  #: §2: reserved/unknown direct opcode
+UNDEFINED_SYSTEM = Status.UNDEFINED_ERROR  #: §3 Emulator decision: system opcode without a handler
+SHORT_DIRECT = Status.OUT_OF_RANGE  #: §2 Emulator decision: short telegram
+SHORT_SYSTEM = Status.UNDEFINED_ERROR  #: our decision for short system telegrams (no loader code says "too short")
+INTERNAL_DIRECT = Status.INSANE_PACKET  #: our decision: a handler raised (the firmware never returns 0xBF)
+INTERNAL_SYSTEM = Status.UNDEFINED_ERROR
+
+_REPLY = int(TelegramType.REPLY)
+_DIRECT_NO_REPLY = int(TelegramType.DIRECT_NO_REPLY)
+_SYSTEM_NO_REPLY = int(TelegramType.SYSTEM_NO_REPLY)
+_SYSTEM_BIT = int(TelegramType.SYSTEM)
 
 
 @dataclass(frozen=True)
@@ -55,10 +71,10 @@ class LinkLimits:
 #: "emu" (the in-process link) follows the USB rules — the brick's default link.  Over Bluetooth a Read may ask
 #: any count ("extended read", §1): one reply of count + 6 bytes, bounded by the 16-bit length prefix.
 LINK_LIMITS: dict[str, LinkLimits] = {
-    "usb": LinkLimits(58, 55, 57, True),
-    "emu": LinkLimits(58, 55, 57, True),
-    "bluetooth": LinkLimits(0xFFFF - 6, 119, 121, False),
+    "usb": LinkLimits(USB_READ_MAX, USB_IOMAP_READ_MAX, USB_POLL_MAX, True),
+    "bluetooth": LinkLimits(BT_EXTENDED_READ_MAX, BT_IOMAP_READ_MAX, BT_POLL_MAX, False),
 }
+LINK_LIMITS["emu"] = LINK_LIMITS["usb"]
 
 
 @dataclass
@@ -107,11 +123,11 @@ class CommandModule:
             stats["dropped"] += 1
             return None
         ttype = telegram[0]
-        if ttype > 1 and ttype != 0x80 and ttype != 0x81:
+        if ttype > _SYSTEM_BIT and ttype != _DIRECT_NO_REPLY and ttype != _SYSTEM_NO_REPLY:
             stats["dropped"] += 1  # 0x02 replies and unknown types: silently dropped (§1)
             return None
-        system = bool(ttype & 0x01)
-        reply_wanted = not ttype & 0x80
+        system = bool(ttype & _SYSTEM_BIT)
+        reply_wanted = not ttype & NO_REPLY_BIT
         op = telegram[1]
         entry = self._fast.get((system, op))
         if entry is None or entry[1] is None:
@@ -119,7 +135,7 @@ class CommandModule:
             if not reply_wanted:
                 return None
             stats["replies_out"] += 1
-            return bytes((0x02, op, UNDEFINED_SYSTEM if system else UNKNOWN_DIRECT))
+            return bytes((_REPLY, op, UNDEFINED_SYSTEM if system else UNKNOWN_DIRECT))
         cmd, handler, _req_cls, _ = entry
         try:
             msg = decode_request(telegram).message
@@ -152,7 +168,7 @@ class CommandModule:
         if isinstance(result, tuple) and not isinstance(result, codec.Message):
             status, message = result
             if message is None:
-                return bytes((0x02, cmd.opcode, status))
+                return bytes((_REPLY, cmd.opcode, status))
             return message.encode(status)
         if isinstance(result, (bytes, bytearray)):
             return bytes(result)

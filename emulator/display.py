@@ -7,12 +7,14 @@ TextLinesCenterFlags, then ``Normal[8][100]`` at 119 (the screen nxt-python's ``
 
 from __future__ import annotations
 
+from nxt_proto.iomap import DISPLAY_HEIGHT as HEIGHT
+from nxt_proto.iomap import DISPLAY_SCREEN_BYTES as SCREEN_BYTES
+from nxt_proto.iomap import DISPLAY_SCREEN_OFFSET as SCREEN_OFFSET
+from nxt_proto.iomap import DISPLAY_WIDTH as WIDTH
+
 __all__ = ["Display", "SCREEN_OFFSET", "SCREEN_BYTES", "WIDTH", "HEIGHT"]
 
-WIDTH = 100
-HEIGHT = 64
-SCREEN_OFFSET = 119
-SCREEN_BYTES = WIDTH * HEIGHT // 8
+#: Normal[8][100] at SCREEN_OFFSET, then Popup[8][100]
 IOMAP_SIZE = SCREEN_OFFSET + 2 * SCREEN_BYTES
 
 

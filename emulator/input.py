@@ -44,10 +44,10 @@ from typing import Any, NamedTuple
 
 from emulator.devices import NoDevice
 from nxt_proto import codec
-from nxt_proto.constants import SENSOR_MODE_MASK, SENSOR_SLOPE_MASK, SensorMode, SensorType
-from nxt_proto.iomap import INPUT_IOMAP, INPUT_RECORD, patch_records, struct_of
+from nxt_proto.constants import INPUT_PORTS, SENSOR_MODE_MASK, SENSOR_SLOPE_MASK, SensorMode, SensorType
+from nxt_proto.iomap import INPUT_IOMAP, INPUT_RECORD, INPUT_RECORD_SIZE, patch_records, struct_of
+from nxt_proto.status import Status
 
-ERR_ILLEGAL_VALUE = 0xC0
 SENSOR_RESOLUTION = 1023
 
 INVALID_RELOAD_NORMAL = 20
@@ -81,9 +81,8 @@ _PCT, _CELSIUS, _FAHRENHEIT, _ANGLESTEPS = int(_M.PCTFULLSCALE), int(_M.CELSIUS)
 
 # --- the IO map layout is defined once, in nxt_proto.iomap (§3) ---------------------------------------------
 _RECORD, _RECORD_FIELDS = struct_of(INPUT_RECORD)
-RECORD_SIZE = _RECORD.size  # 20
-IOMAP_SIZE = INPUT_IOMAP.sizeof()  # 80
-assert RECORD_SIZE == 20 and IOMAP_SIZE == 80
+RECORD_SIZE = INPUT_RECORD_SIZE
+IOMAP_SIZE = INPUT_IOMAP.sizeof()
 
 
 class Pins(NamedTuple):
@@ -170,9 +169,9 @@ class Input:
     def __init__(self, devices: Mapping[int, Any] | None = None) -> None:
         devices = dict(devices or {})
         for port in devices:
-            if port not in (0, 1, 2, 3):
+            if not 0 <= port < INPUT_PORTS:
                 raise ValueError(f"Input: device on port {port!r}; the NXT has input ports 0..3 (sensor 1..4)")
-        self._ports = [_InPort(devices.get(n) or NoDevice()) for n in range(4)]
+        self._ports = [_InPort(devices.get(n) or NoDevice()) for n in range(INPUT_PORTS)]
         for p in self._ports:
             self._push_pins(p)
 
@@ -361,8 +360,8 @@ class Input:
     def SetInputMode(self, msg, ctx):  # noqa: N802 — handlers are named after the commands
         """Store type and mode unvalidated and mark the data invalid (fw); port > 3 → 0xC0."""
         port = msg.port
-        if not 0 <= port <= 3:
-            return ERR_ILLEGAL_VALUE
+        if not 0 <= port < INPUT_PORTS:
+            return Status.OUT_OF_RANGE
         p = self._ports[port]
         p.type = msg.sensor_type & 0xFF
         p.mode = msg.sensor_mode & 0xFF
@@ -371,8 +370,8 @@ class Input:
 
     def GetInputValues(self, msg, ctx):  # noqa: N802
         port = msg.port
-        if not 0 <= port <= 3:
-            return ERR_ILLEGAL_VALUE
+        if not 0 <= port < INPUT_PORTS:
+            return Status.OUT_OF_RANGE
         p = self._ports[port]
         return codec.GetInputValuesReply(
             port=port, valid=0 if p.invalid else 1, calibrated=0, sensor_type=p.type, sensor_mode=p.mode,
@@ -382,8 +381,8 @@ class Input:
     def ResetInputScaledValue(self, msg, ctx):  # noqa: N802
         """SensorValue (the counters' state) to 0; raw and normalised stay (fw)."""
         port = msg.port
-        if not 0 <= port <= 3:
-            return ERR_ILLEGAL_VALUE
+        if not 0 <= port < INPUT_PORTS:
+            return Status.OUT_OF_RANGE
         self._ports[port].sensor_value = 0
         return codec.ResetInputScaledValueReply()
 

@@ -6,8 +6,8 @@ unless its module supplies one) are blank maps of plausible size (docs/deviation
 not modelled: the reply's module size is 0.
 
 - ReadIOMap/WriteIOMap: unknown id → 0x90; ``offset + count`` past the map → 0x91; a ReadIOMap reply carries at
-  most 55 data bytes on USB/emu and 119 on Bluetooth (a larger count is answered with that many, Emulator
-  decision).
+  most ``USB_IOMAP_READ_MAX`` (55) data bytes on USB/emu and ``BT_IOMAP_READ_MAX`` (119) on Bluetooth (a larger
+  count is answered with that many, Emulator decision).
 - RequestFirstModule/RequestNextModule use the file patterns (``*.mod``, ``Output.mod``, ``*.*``); one search
   at a time (a second RequestFirstModule while one is open → 0x81); no (further) match → 0x90.  The search
   handle is 0; CloseModuleHandle of no open search → 0x88, of another handle → 0x93.
@@ -20,17 +20,13 @@ from typing import Any
 
 from nxt_proto import codec
 from nxt_proto.constants import ModuleId
+from nxt_proto.iomap import INPUT_IOMAP, OUTPUT_IOMAP
+from nxt_proto.status import Status
 
 from .loader import _matches, parse_pattern
 
 __all__ = ["IOMap", "BlankIOMap", "MODULE_NAMES", "DEFAULT_SIZES"]
 
-MODULE_NOT_FOUND = 0x90
-OUT_OF_BOUNDARY = 0x91
-NO_HANDLES = 0x81
-ALREADY_CLOSED = 0x88
-ILLEGAL_HANDLE = 0x93
-ILLEGAL_NAME = 0x92
 
 MODULE_NAMES: dict[ModuleId, str] = {
     ModuleId.COMMAND: "Command.mod", ModuleId.OUTPUT: "Output.mod", ModuleId.INPUT: "Input.mod",
@@ -40,7 +36,8 @@ MODULE_NAMES: dict[ModuleId, str] = {
 }
 #: sizes of the blank maps (modules that do not supply their own)
 DEFAULT_SIZES: dict[ModuleId, int] = {
-    ModuleId.COMMAND: 52, ModuleId.OUTPUT: 97, ModuleId.INPUT: 80, ModuleId.BUTTON: 36, ModuleId.COMM: 1508,
+    ModuleId.COMMAND: 52, ModuleId.OUTPUT: OUTPUT_IOMAP.sizeof(), ModuleId.INPUT: INPUT_IOMAP.sizeof(),
+    ModuleId.BUTTON: 36, ModuleId.COMM: 1508,
     ModuleId.IOCTRL: 4, ModuleId.LOWSPEED: 164,
 }
 
@@ -89,9 +86,9 @@ class IOMap:
     def ReadIOMap(self, msg, ctx):
         m = self.by_id.get(msg.module_id)
         if m is None:
-            return MODULE_NOT_FOUND
+            return Status.MODULE_NOT_FOUND
         if msg.offset + msg.count > m.provider.iomap_size:
-            return OUT_OF_BOUNDARY
+            return Status.OUT_OF_BOUNDARY
         n = min(msg.count, ctx.limits.iomap_read_max)
         data = bytes(m.provider.read_iomap(msg.offset, n))
         return codec.ReadIOMapReply(msg.module_id, len(data), data)
@@ -99,39 +96,39 @@ class IOMap:
     def WriteIOMap(self, msg, ctx):
         m = self.by_id.get(msg.module_id)
         if m is None:
-            return MODULE_NOT_FOUND
+            return Status.MODULE_NOT_FOUND
         if msg.offset + msg.count > m.provider.iomap_size:
-            return OUT_OF_BOUNDARY
+            return Status.OUT_OF_BOUNDARY
         m.provider.write_iomap(msg.offset, bytes(msg.data))
         return codec.WriteIOMapReply(msg.module_id, msg.count)
 
     def RequestFirstModule(self, msg, ctx):
         if self._search is not None:
-            return NO_HANDLES
+            return Status.NO_MORE_HANDLES
         parsed = parse_pattern(msg.pattern)
         if parsed is None:
-            return ILLEGAL_NAME
+            return Status.ILLEGAL_FILE_NAME
         found = [m for m in self.modules if _matches(parsed[0], parsed[1], m.name)]
         if not found:
-            return MODULE_NOT_FOUND
+            return Status.MODULE_NOT_FOUND
         self._search, self._search_index = found, 1
         return self._reply(codec.RequestFirstModuleReply, found[0])
 
     def RequestNextModule(self, msg, ctx):
         if self._search is None:
-            return ALREADY_CLOSED
+            return Status.HANDLE_ALREADY_CLOSED
         if msg.handle != 0:
-            return ILLEGAL_HANDLE
+            return Status.ILLEGAL_HANDLE
         if self._search_index >= len(self._search):
-            return MODULE_NOT_FOUND
+            return Status.MODULE_NOT_FOUND
         m = self._search[self._search_index]
         self._search_index += 1
         return self._reply(codec.RequestNextModuleReply, m)
 
     def CloseModuleHandle(self, msg, ctx):
         if self._search is None:
-            return ALREADY_CLOSED
+            return Status.HANDLE_ALREADY_CLOSED
         if msg.handle != 0:
-            return ILLEGAL_HANDLE
+            return Status.ILLEGAL_HANDLE
         self._search = None
         return codec.CloseModuleHandleReply(msg.handle)

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 from nxt_proto import codec
 from nxt_proto.constants import FILENAME_MAX_CHARS
+from nxt_proto.status import Status
 
 from .flash import KIND_DATA, KIND_SYSTEM, MAX_FILES, FlashFile, FlashStore, sectors_for
 
@@ -43,21 +44,6 @@ MAX_WRITERS = 4
 LEGAL_CHARS = frozenset(string.ascii_letters + string.digits + "._-()!#$%&@^{}~+")
 EXECUTABLE_EXTS = ("rxe", "sys", "rtm")
 
-OK = 0x00
-NO_HANDLES = 0x81
-NO_SPACE = 0x82
-NO_FILES = 0x83
-EOF_EXPECTED = 0x84
-EOF = 0x85
-NOT_FOUND = 0x87
-ALREADY_CLOSED = 0x88
-UNDEFINED = 0x8A
-BUSY = 0x8B
-NO_WRITE_BUFFERS = 0x8C
-APPEND_NOT_POSSIBLE = 0x8D
-EXISTS = 0x8F
-ILLEGAL_NAME = 0x92
-ILLEGAL_HANDLE = 0x93
 
 
 def valid_name(name: str) -> bool:
@@ -142,13 +128,13 @@ class Loader:
 
     def _get(self, handle: int, *kinds: str) -> tuple[int, Handle | None]:
         if handle >= MAX_HANDLES:
-            return ILLEGAL_HANDLE, None
+            return Status.ILLEGAL_HANDLE, None
         h = self.handles[handle]
         if h is None:
-            return ALREADY_CLOSED, None
+            return Status.HANDLE_ALREADY_CLOSED, None
         if kinds and h.kind not in kinds:
-            return ILLEGAL_HANDLE, None
-        return OK, h
+            return Status.ILLEGAL_HANDLE, None
+        return Status.SUCCESS, h
 
     def _writers(self) -> int:
         return sum(1 for h in self.handles if h is not None and h.kind in ("write", "data"))
@@ -169,17 +155,17 @@ class Loader:
     def open_read(self, name: str, link: str) -> tuple[int, int, int]:
         """(status, handle, size)."""
         if not valid_name(name):
-            return ILLEGAL_NAME, 0, 0
+            return Status.ILLEGAL_FILE_NAME, 0, 0
         f = self.store.get(name)
         if f is None:
-            return NOT_FOUND, 0, 0
+            return Status.FILE_NOT_FOUND, 0, 0
         if any(h.kind in ("write", "data") for h in self._open_by(f)):
-            return BUSY, 0, 0
+            return Status.FILE_IS_BUSY, 0, 0
         slot = self._free_slot()
         if slot is None:
-            return NO_HANDLES, 0, 0
+            return Status.NO_MORE_HANDLES, 0, 0
         self.handles[slot] = Handle("read", link, f)
-        return OK, slot, self._visible_size(f)
+        return Status.SUCCESS, slot, self._visible_size(f)
 
     @staticmethod
     def _visible_size(f: FlashFile) -> int:
@@ -189,22 +175,22 @@ class Loader:
                    linear: bool = False) -> tuple[int, int]:
         """(status, handle) for OpenWrite / OpenWriteLinear / OpenWriteData."""
         if not valid_name(name):
-            return ILLEGAL_NAME, 0
+            return Status.ILLEGAL_FILE_NAME, 0
         ext = _split(name)[1]
         if data_file and ext in EXECUTABLE_EXTS:
-            return ILLEGAL_NAME, 0
+            return Status.ILLEGAL_FILE_NAME, 0
         key = name.lower()
         if self.store.get(name) is not None or self._pending(key) is not None:
-            return EXISTS, 0
+            return Status.FILE_EXISTS, 0
         slot = self._free_slot()
         if slot is None:
-            return NO_HANDLES, 0
+            return Status.NO_MORE_HANDLES, 0
         if self._writers() >= MAX_WRITERS:
-            return NO_WRITE_BUFFERS, 0
+            return Status.NO_WRITE_BUFFERS, 0
         if self._n_files() >= MAX_FILES:
-            return NO_FILES, 0
+            return Status.NO_MORE_FILES, 0
         if not self.store.fits(size):
-            return NO_SPACE, 0
+            return Status.NO_SPACE, 0
         if data_file:
             f = FlashFile(name, bytearray(), size, KIND_DATA, False, size=size)
             self.store.add(f)
@@ -213,26 +199,26 @@ class Loader:
             f = FlashFile(name, bytearray(), size, KIND_SYSTEM, linear or ext in EXECUTABLE_EXTS, size=size)
             self.store.reserved_sectors += f.sectors
             self.handles[slot] = Handle("write", link, f)
-        return OK, slot
+        return Status.SUCCESS, slot
 
     def open_append(self, name: str, link: str) -> tuple[int, int, int]:
         """(status, handle, bytes still available)."""
         if not valid_name(name):
-            return ILLEGAL_NAME, 0, 0
+            return Status.ILLEGAL_FILE_NAME, 0, 0
         f = self.store.get(name)
         if f is None:
-            return (BUSY if self._pending(name.lower()) else NOT_FOUND), 0, 0
+            return (Status.FILE_IS_BUSY if self._pending(name.lower()) else Status.FILE_NOT_FOUND), 0, 0
         if f.kind != KIND_DATA:
-            return APPEND_NOT_POSSIBLE, 0, 0
+            return Status.APPEND_NOT_POSSIBLE, 0, 0
         if self._open_by(f):
-            return BUSY, 0, 0
+            return Status.FILE_IS_BUSY, 0, 0
         slot = self._free_slot()
         if slot is None:
-            return NO_HANDLES, 0, 0
+            return Status.NO_MORE_HANDLES, 0, 0
         if self._writers() >= MAX_WRITERS:
-            return NO_WRITE_BUFFERS, 0, 0
+            return Status.NO_WRITE_BUFFERS, 0, 0
         self.handles[slot] = Handle("data", link, f, pos=len(f.data))
-        return OK, slot, f.capacity - len(f.data)
+        return Status.SUCCESS, slot, f.capacity - len(f.data)
 
     def write(self, handle: int, data: bytes, now_ms: int = 0) -> tuple[int, int]:
         """(status, bytes written); past the declared/allocated size → truncated, 0x84."""
@@ -250,7 +236,7 @@ class Loader:
                 f.dirty = True
                 if self._dirty_since_ms is None:
                     self._dirty_since_ms = now_ms
-        return (EOF_EXPECTED if n < len(data) else OK), n
+        return (Status.END_OF_FILE_EXPECTED if n < len(data) else Status.SUCCESS), n
 
     def read(self, handle: int, count: int, max_count: int) -> tuple[int, bytes]:
         """(status, data of exactly min(count, max_count) bytes, zero-padded at end of file → 0x85)."""
@@ -264,8 +250,8 @@ class Loader:
         chunk = bytes(f.data[h.pos:min(h.pos + n, end)])
         h.pos += len(chunk)
         if len(chunk) < n:
-            return EOF, chunk + bytes(n - len(chunk))
-        return OK, chunk
+            return Status.END_OF_FILE, chunk + bytes(n - len(chunk))
+        return Status.SUCCESS, chunk
 
     def close(self, handle: int) -> int:
         status, h = self._get(handle)
@@ -280,13 +266,13 @@ class Loader:
             assert f is not None
             self.store.reserved_sectors -= f.sectors
             if len(f.data) != f.capacity:
-                return EOF_EXPECTED  # discarded (§4)
+                return Status.END_OF_FILE_EXPECTED  # discarded (§4)
             self.store.add(f)
         elif h.kind == "data":
             assert f is not None
             f.size = len(f.data)
             self.store.persist(f)
-        return OK
+        return Status.SUCCESS
 
     def crop(self, handle: int) -> int:
         status, h = self._get(handle, "data")
@@ -297,32 +283,32 @@ class Loader:
         self.handles[handle] = None
         f.capacity = f.size = len(f.data)
         self.store.persist(f)
-        return OK
+        return Status.SUCCESS
 
     def delete(self, name: str) -> int:
         if not valid_name(name):
-            return ILLEGAL_NAME
+            return Status.ILLEGAL_FILE_NAME
         f = self.store.get(name)
         if f is None:
-            return BUSY if self._pending(name.lower()) else NOT_FOUND
+            return Status.FILE_IS_BUSY if self._pending(name.lower()) else Status.FILE_NOT_FOUND
         if self._open_by(f):
-            return BUSY
+            return Status.FILE_IS_BUSY
         self.store.remove(name)
-        return OK
+        return Status.SUCCESS
 
     def find_first(self, pattern: str, link: str) -> tuple[int, int, FlashFile | None]:
         parsed = parse_pattern(pattern)
         if parsed is None:
-            return ILLEGAL_NAME, 0, None
+            return Status.ILLEGAL_FILE_NAME, 0, None
         kind, value = parsed
         keys = [k for k, f in self.store.files.items() if _matches(kind, value, f.name)]
         if not keys:
-            return NOT_FOUND, 0, None
+            return Status.FILE_NOT_FOUND, 0, None
         slot = self._free_slot()
         if slot is None:
-            return NO_HANDLES, 0, None
+            return Status.NO_MORE_HANDLES, 0, None
         self.handles[slot] = Handle("find", link, matches=keys, index=1)
-        return OK, slot, self.store.files[keys[0]]
+        return Status.SUCCESS, slot, self.store.files[keys[0]]
 
     def find_next(self, handle: int) -> tuple[int, FlashFile | None]:
         status, h = self._get(handle, "find")
@@ -332,8 +318,8 @@ class Loader:
             f = self.store.files.get(h.matches[h.index])
             h.index += 1
             if f is not None:
-                return OK, f
-        return NOT_FOUND, None
+                return Status.SUCCESS, f
+        return Status.FILE_NOT_FOUND, None
 
     def delete_all(self) -> None:
         for i, h in enumerate(self.handles):
@@ -377,19 +363,19 @@ class Loader:
 
     def Read(self, msg, ctx):
         status, data = self.read(msg.handle, msg.count, ctx.limits.read_max)
-        if status in (OK, EOF):
+        if status in (Status.SUCCESS, Status.END_OF_FILE):
             return status, codec.ReadReply(msg.handle, len(data), data)
         return status
 
     def Write(self, msg, ctx):
         status, written = self.write(msg.handle, msg.data, ctx.now_ms)
-        if status in (OK, EOF_EXPECTED):
+        if status in (Status.SUCCESS, Status.END_OF_FILE_EXPECTED):
             return status, codec.WriteReply(msg.handle, written)
         return status
 
     def Close(self, msg, ctx):
         status = self.close(msg.handle)
-        if status in (OK, EOF_EXPECTED):
+        if status in (Status.SUCCESS, Status.END_OF_FILE_EXPECTED):
             return status, codec.CloseReply(msg.handle)
         return status
 
@@ -419,11 +405,11 @@ class Loader:
 
     def OpenReadLinear(self, msg, ctx):
         """Internal to the firmware (a VM call); over the wire it has no handler (§3 Emulator decision)."""
-        return UNDEFINED, None
+        return Status.UNDEFINED_ERROR, None
 
     def RenameFile(self, msg, ctx):
         """Defined but not handled by the firmware (§3) → ``02 A3 8A``."""
-        return UNDEFINED, None
+        return Status.UNDEFINED_ERROR, None
 
     # -- for brick programs -----------------------------------------------------------------------------
     def sectors_of(self, size_bytes: int) -> int:

@@ -33,13 +33,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from nxt_proto import codec
-from nxt_proto.constants import LS_BUFFER, SensorType
-
-ERR_ILLEGAL_VALUE = 0xC0
-STAT_COMM_PENDING = 0x20
-ERR_COMM_BUS_ERR = 0xDD
-ERR_COMM_CHAN_NOT_READY = 0xE0
-ERR_INVALID_SIZE = 0xED
+from nxt_proto.constants import INPUT_PORTS, LS_BUFFER, SensorType
+from nxt_proto.status import Status
 
 BUS_BITS_PER_MS = 10  #: ≈10 kbit/s bit-banged I²C (§7)
 BITS_PER_BYTE = 9  #: 8 data bits + ACK
@@ -75,7 +70,7 @@ class LowSpeed:
     def __init__(self, input: Any, devices: Mapping[int, Any] | None = None) -> None:  # noqa: A002
         self._input = input
         self._devices = dict(devices) if devices is not None else None
-        self._channels = [_Channel() for _ in range(4)]
+        self._channels = [_Channel() for _ in range(INPUT_PORTS)]
         self._busy = 0
         self._now_ms = 0
 
@@ -122,12 +117,12 @@ class LowSpeed:
 
     def _status(self, port: int) -> int:
         if not self._is_lowspeed(port):
-            return ERR_COMM_CHAN_NOT_READY
+            return Status.CHANNEL_NOT_CONFIGURED
         state = self._channels[port].state
         if state == _BUSY:
-            return STAT_COMM_PENDING
+            return Status.PENDING_COMMUNICATION
         if state == _ERROR:
-            return ERR_COMM_BUS_ERR
+            return Status.COMMUNICATION_BUS_ERROR
         return 0
 
     def busy(self, port: int) -> bool:
@@ -136,17 +131,17 @@ class LowSpeed:
     # --- direct commands (§2) ---------------------------------------------------------------------------------
     def LSWrite(self, msg, ctx):  # noqa: N802 — handlers are named after the commands
         port = msg.port
-        if not 0 <= port <= 3:
-            return ERR_ILLEGAL_VALUE
+        if not 0 <= port < INPUT_PORTS:
+            return Status.OUT_OF_RANGE
         tx = bytes(msg.tx_data)
         tx_len = msg.tx_len if msg.tx_len is not None else len(tx)
         if tx_len > LS_BUFFER or msg.rx_len > LS_BUFFER:
-            return ERR_INVALID_SIZE
+            return Status.ILLEGAL_SIZE
         if not self._is_lowspeed(port):
-            return ERR_COMM_CHAN_NOT_READY
+            return Status.CHANNEL_NOT_CONFIGURED
         ch = self._channels[port]
         if ch.state == _BUSY:
-            return ERR_COMM_CHAN_NOT_READY
+            return Status.CHANNEL_NOT_CONFIGURED
         now_ms = ctx.now_ms if ctx is not None else self._now_ms
         ch.state = _BUSY
         ch.tx = tx[:tx_len]
@@ -159,14 +154,14 @@ class LowSpeed:
 
     def LSGetStatus(self, msg, ctx):  # noqa: N802
         port = msg.port
-        if not 0 <= port <= 3:
-            return (ERR_ILLEGAL_VALUE, None)  # 02 0E C0, no payload byte (§2)
+        if not 0 <= port < INPUT_PORTS:
+            return (Status.OUT_OF_RANGE, None)  # 02 0E C0, no payload byte (§2)
         return (self._status(port), codec.LSGetStatusReply(bytes_ready=len(self._channels[port].buffer)))
 
     def LSRead(self, msg, ctx):  # noqa: N802
         port = msg.port
-        if not 0 <= port <= 3:
-            return (ERR_ILLEGAL_VALUE, None)
+        if not 0 <= port < INPUT_PORTS:
+            return (Status.OUT_OF_RANGE, None)
         status = self._status(port)
         ch = self._channels[port]
         data = b""

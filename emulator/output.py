@@ -30,8 +30,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from nxt_proto import codec
-from nxt_proto.constants import OutputMode, RegulationMode, RunState
-from nxt_proto.iomap import OUTPUT_IOMAP, OUTPUT_RECORD, patch_records, struct_of
+from nxt_proto.constants import OUTPUT_PORTS, OutputMode, RegulationMode, RunState
+from nxt_proto.iomap import OUTPUT_IOMAP, OUTPUT_RECORD, OUTPUT_RECORD_SIZE, patch_records, struct_of
+from nxt_proto.status import Status
 
 # --- firmware constants (§6) -------------------------------------------------------------------------------
 _MOTORON = int(OutputMode.MOTORON)
@@ -62,14 +63,11 @@ MIN_MOVEMENT_POWER = 10
 MAX_COUNT_TO_RUN = 10_000_000  #: an unlimited motor's TachoCount wraps to 0 above this (fw)
 DEFAULT_PWN_FREQ = 8  #: PwnFreq IO-map byte (kHz); stored only
 
-#: Status for a port outside 0..2 (§2: "other port → 0xC0").
-ERR_ILLEGAL_VALUE = 0xC0
-
 # --- the IO map layout is defined once, in nxt_proto.iomap (§3) ---------------------------------------------
 _RECORD, _RECORD_FIELDS = struct_of(OUTPUT_RECORD)
-RECORD_SIZE = _RECORD.size  # 32
-IOMAP_SIZE = OUTPUT_IOMAP.sizeof()  # 97
-assert RECORD_SIZE == 32 and IOMAP_SIZE == 3 * RECORD_SIZE + 1
+RECORD_SIZE = OUTPUT_RECORD_SIZE
+IOMAP_SIZE = OUTPUT_IOMAP.sizeof()
+_PWN_FREQ_OFFSET = OUTPUT_PORTS * RECORD_SIZE  #: PwnFreq follows the port records
 
 
 # --- C integer helpers --------------------------------------------------------------------------------------
@@ -169,7 +167,7 @@ class Output:
             if port not in (0, 1, 2):
                 raise ValueError(f"Output: motor on port {port!r}; the NXT has output ports 0..2 (A..C)")
         self._motors = [motors.get(p) for p in (0, 1, 2)]
-        self._ports = [_Port() for _ in range(3)]
+        self._ports = [_Port() for _ in range(OUTPUT_PORTS)]
         for port, motor in zip(self._ports, self._motors):
             if motor is not None:
                 port.last_encoder = int(motor.encoder_counts)
@@ -573,10 +571,10 @@ class Output:
         port = msg.port
         if port == 0xFF:
             targets = self._ports
-        elif 0 <= port <= 2:
+        elif 0 <= port < OUTPUT_PORTS:
             targets = (self._ports[port],)
         else:
-            return ERR_ILLEGAL_VALUE
+            return Status.OUT_OF_RANGE
         for p in targets:
             p.speed = _s8(msg.power)
             p.mode = msg.mode & 0xFF
@@ -590,8 +588,8 @@ class Output:
     def GetOutputState(self, msg, ctx):  # noqa: N802
         """Echo the IO-map settings as last written; RunState and the counters are live (§2)."""
         port = msg.port
-        if not 0 <= port <= 2:
-            return ERR_ILLEGAL_VALUE
+        if not 0 <= port < OUTPUT_PORTS:
+            return Status.OUT_OF_RANGE
         p = self._ports[port]
         return codec.GetOutputStateReply(
             port=port, power=p.speed, mode=p.mode, regulation_mode=p.reg_mode, turn_ratio=p.turn,
@@ -602,16 +600,16 @@ class Output:
     def ResetMotorPosition(self, msg, ctx):  # noqa: N802
         """relative ≠ 0 resets BlockTachoCount, 0 RotationCount; port 0xFF (or any > 2) → 0xC0 (§2)."""
         port = msg.port
-        if not 0 <= port <= 2:
-            return ERR_ILLEGAL_VALUE
+        if not 0 <= port < OUTPUT_PORTS:
+            return Status.OUT_OF_RANGE
         self._ports[port].flags |= UPDATE_RESET_BLOCK_COUNT if msg.relative else UPDATE_RESET_ROTATION_COUNT
         return codec.ResetMotorPositionReply()
 
     def UpdateResetCount(self, msg, ctx):  # noqa: N802
         """0x21: reset TachoCount and the cumulative target (see :meth:`_reset_tacho`); bad port → 0xC0."""
         port = msg.port
-        if not 0 <= port <= 2:
-            return ERR_ILLEGAL_VALUE
+        if not 0 <= port < OUTPUT_PORTS:
+            return Status.OUT_OF_RANGE
         self._ports[port].flags |= UPDATE_RESET_COUNT
         return codec.UpdateResetCountReply()
 
@@ -683,8 +681,8 @@ class Output:
             p.turn = rec["SyncTurnParameter"]
             p.tacho_limit = rec["TachoLimit"]
             p.motor_rpm = rec["MotorRPM"]
-        if end > 3 * RECORD_SIZE:
-            self._pwn_freq = image[3 * RECORD_SIZE]
+        if end > _PWN_FREQ_OFFSET:
+            self._pwn_freq = image[_PWN_FREQ_OFFSET]
 
 
 def _s32(x: int) -> int:

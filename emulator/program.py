@@ -26,20 +26,17 @@ from collections.abc import Callable
 from typing import Any
 
 from nxt_proto import codec
+from nxt_proto.commands import BY_NAME
 from nxt_proto.constants import MAILBOX_COUNT, MAILBOX_DEPTH, MESSAGE_MAX_BYTES, OutputMode, RunState
-from nxt_proto.status import error_for
+from nxt_proto.status import Status, error_for
 
 __all__ = ["BrickProgram", "ProgramApi", "Program", "register", "registered", "MailboxEcho", "Datalogger",
            "RXE_PLACEHOLDER"]
 
 log = logging.getLogger("emulator.program")
 
-NO_PROGRAM = 0xEC
-OUT_OF_RANGE = 0xC0
-ILLEGAL_MAILBOX = 0xEE
-MAILBOX_EMPTY = 0x40
-DATALOG_WRAPPED = 0x10
-DATALOG_ENTRY_BYTES = 60
+#: entry size as the table's DatalogRead reply defines it (its zero-padded data field)
+DATALOG_ENTRY_BYTES = next(s.con.sizeof() for s in BY_NAME["DatalogRead"].reply_fields if s.name == "data")
 DATALOG_DEPTH = 5
 #: what the brick writes into flash for a configured program that has no file yet (an RXE's format string)
 RXE_PLACEHOLDER = b"MindstormsNXT\x00\x00\x05" + bytes(16)
@@ -197,7 +194,7 @@ class ProgramApi:
         loader = self._brick.loader
         status, handle = loader.open_write(name, size_bytes, "program", data_file=True)
         if status:
-            raise error_for(status, 0x8B, "OpenWriteData")
+            raise error_for(status, BY_NAME["OpenWriteData"].opcode, "OpenWriteData")
         return DataFile(loader, handle, name, self)
 
     def append_data_file(self, name: str) -> DataFile:
@@ -205,7 +202,7 @@ class ProgramApi:
         loader = self._brick.loader
         status, handle, _available = loader.open_append(name, "program")
         if status:
-            raise error_for(status, 0x8C, "OpenAppendData")
+            raise error_for(status, BY_NAME["OpenAppendData"].opcode, "OpenAppendData")
         return DataFile(loader, handle, name, self)
 
     def write_file(self, name: str, data: bytes | str) -> None:
@@ -222,7 +219,7 @@ class ProgramApi:
     def read_file(self, name: str) -> bytes:
         f = self._brick.loader.store.get(name)
         if f is None:
-            raise error_for(0x87, 0x80, "OpenRead")
+            raise error_for(Status.FILE_NOT_FOUND, BY_NAME["OpenRead"].opcode, "OpenRead")
         return bytes(f.data[:f.size if f.kind else f.capacity])
 
     # -- other ------------------------------------------------------------------------------------------
@@ -257,7 +254,7 @@ class Program:
         loader = self.brick.loader
         f = loader.store.get(name)
         if f is None:
-            return OUT_OF_RANGE  # §2: missing file → 0xC0
+            return Status.OUT_OF_RANGE  # §2: missing file → 0xC0
         if self.running is not None:
             self.stop()
         self._reset_io()
@@ -272,7 +269,7 @@ class Program:
 
     def stop(self) -> int:
         if self.running is None:
-            return NO_PROGRAM
+            return Status.NO_ACTIVE_PROGRAM
         inst = self.instance
         self.instance = None
         if inst is not None:
@@ -330,36 +327,36 @@ class Program:
 
     def GetCurrentProgramName(self, msg, ctx):
         if self.running is None:
-            return NO_PROGRAM
+            return Status.NO_ACTIVE_PROGRAM
         return codec.GetCurrentProgramNameReply(self.running)
 
     def MessageWrite(self, msg, ctx):
         if self.running is None:
-            return NO_PROGRAM
+            return Status.NO_ACTIVE_PROGRAM
         data = msg.message
         if not 1 <= msg.size <= MESSAGE_MAX_BYTES or data[msg.size - 1] != 0:
-            return OUT_OF_RANGE
+            return Status.OUT_OF_RANGE
         if msg.inbox >= MAILBOX_COUNT:
-            return ILLEGAL_MAILBOX
+            return Status.ILLEGAL_MAILBOX
         self.mailboxes[msg.inbox].append(bytes(data))
         return None
 
     def MessageRead(self, msg, ctx):
         if self.running is None:
-            return NO_PROGRAM
+            return Status.NO_ACTIVE_PROGRAM
         if msg.remote_inbox >= MAILBOX_COUNT:
-            return ILLEGAL_MAILBOX
+            return Status.ILLEGAL_MAILBOX
         q = self.mailboxes[msg.remote_inbox]
         if not q:
-            return MAILBOX_EMPTY, codec.MessageReadReply(msg.local_inbox, 0, bytes(MESSAGE_MAX_BYTES))
+            return Status.MAILBOX_EMPTY, codec.MessageReadReply(msg.local_inbox, 0, bytes(MESSAGE_MAX_BYTES))
         data = q.popleft() if msg.remove else q[0]
         return codec.MessageReadReply(msg.local_inbox, len(data), data.ljust(MESSAGE_MAX_BYTES, b"\0"))
 
     def DatalogRead(self, msg, ctx):
         if not self.datalog:
-            return MAILBOX_EMPTY
+            return Status.MAILBOX_EMPTY
         data = self.datalog.popleft() if msg.remove else self.datalog[0]
-        status = DATALOG_WRAPPED if self.datalog_wrapped else 0
+        status = Status.DATALOG_BUFFER_WRAPPED if self.datalog_wrapped else 0
         self.datalog_wrapped = False
         return status, codec.DatalogReadReply(len(data), data.ljust(DATALOG_ENTRY_BYTES, b"\0"))
 

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import struct
 
+from nxt_proto.status import Status
+
 __all__ = ["Sound", "MIN_HZ", "MAX_HZ", "MIN_MS"]
 
 MIN_HZ = 220
 MAX_HZ = 14080
 MIN_MS = 10
-OUT_OF_RANGE = 0xC0
 # Sound.mod IO map: Freq u16, Duration u16, SampleRate u16, SoundFilename[20], Flags, State, Mode, Volume
 _IOMAP = struct.Struct("<HHH20sBBBB")
 STATE_IDLE, STATE_FILE, STATE_TONE = 0x00, 0x02, 0x03
@@ -56,7 +57,7 @@ class Sound:
 
     def PlaySoundFile(self, msg, ctx):
         if not self._file_exists(msg.filename):
-            return OUT_OF_RANGE  # §2: missing file → 0xC0
+            return Status.OUT_OF_RANGE  # §2: missing file → 0xC0
         self.loop = bool(msg.loop)
         self.filename = msg.filename
         self.state = STATE_FILE

@@ -17,12 +17,11 @@ import struct
 
 from nxt_proto import codec
 from nxt_proto.constants import Property
+from nxt_proto.status import Status
 
 __all__ = ["Ui", "DEFAULT_SLEEP_MINUTES"]
 
 DEFAULT_SLEEP_MINUTES = 10
-OUT_OF_RANGE = 0xC0
-UNKNOWN_OPCODE = 0xBE
 _U32 = struct.Struct("<I")
 
 
@@ -69,7 +68,7 @@ class Ui:
             self.sleep_limit_ms = value
             self.last_keepalive_ms = ctx.now_ms
         else:
-            return OUT_OF_RANGE
+            return Status.OUT_OF_RANGE
         return None
 
     def GetProperty(self, msg, ctx):
@@ -80,10 +79,10 @@ class Ui:
             return codec.GetPropertyReply(bytes((self.volume,)))
         if prop == Property.SLEEP_TIMEOUT:
             return codec.GetPropertyReply(_U32.pack(self.sleep_limit_ms))
-        return OUT_OF_RANGE
+        return Status.OUT_OF_RANGE
 
     def GetButtonState(self, msg, ctx):
-        return UNKNOWN_OPCODE
+        return Status.UNKNOWN_OPCODE
 
     def read_iomap(self, offset: int, count: int) -> bytes:
         raw = bytearray(self.iomap_size)

@@ -123,6 +123,8 @@ class Property(IntEnum):
 
 
 # Limits (§1, §2, §3, §4, §8).
+OUTPUT_PORTS = 3  #: A, B, C
+INPUT_PORTS = 4  #: sensor ports 1–4
 MAX_TELEGRAM_USB = 64  #: one bulk transfer
 MAX_DIRECT_TELEGRAM_BT = 64  #: a direct-command telegram including its type byte
 BT_RECEIVE_BUFFER = 128  #: the brick's Bluetooth receive buffer
@@ -139,6 +141,9 @@ LS_BUFFER = 16
 USB_READ_MAX = 58  #: data bytes of one Read reply over USB
 USB_WRITE_MAX = 61  #: data bytes of one Write request over USB
 BT_READ_MAX = 122  #: above this a READ is answered by one extended reply
+BT_MESSAGE_MAX = 0xFFFF  #: the 2-byte length prefix bounds every Bluetooth message
+READ_REPLY_HEADER = 6  #: ``02 op status handle count(u16)`` before a Read reply's data
+BT_EXTENDED_READ_MAX = BT_MESSAGE_MAX - READ_REPLY_HEADER  #: data bytes of one extended READ reply
 USB_IOMAP_READ_MAX = 55
 BT_IOMAP_READ_MAX = 119
 USB_POLL_MAX = 57

@@ -11,11 +11,14 @@ import struct
 
 import construct as cs
 
-__all__ = ["OUTPUT_RECORD", "OUTPUT_IOMAP", "INPUT_RECORD", "INPUT_IOMAP", "struct_of", "field_offset",
-           "OUTPUT_RECORD_SIZE", "INPUT_RECORD_SIZE", "patch_records", "DISPLAY_SCREEN_OFFSET", "DISPLAY_SCREEN_BYTES"]
+from .constants import INPUT_PORTS, OUTPUT_PORTS
 
-#: Output IO map: three 32-byte records, then PwnFreq.  ActualSpeed is the PWM the firmware applies (GetOutputState
-#: only echoes the power set point).
+__all__ = ["OUTPUT_RECORD", "OUTPUT_IOMAP", "INPUT_RECORD", "INPUT_IOMAP", "struct_of", "field_offset",
+           "OUTPUT_RECORD_SIZE", "INPUT_RECORD_SIZE", "patch_records", "DISPLAY_SCREEN_OFFSET", "DISPLAY_SCREEN_BYTES",
+           "DISPLAY_WIDTH", "DISPLAY_HEIGHT"]
+
+#: Output IO map: one 32-byte record per port, then PwnFreq.  ActualSpeed is the PWM the firmware applies
+#: (GetOutputState only echoes the power set point).
 OUTPUT_RECORD = cs.Struct(
     "TachoCount" / cs.Int32sl,
     "BlockTachoCount" / cs.Int32sl,
@@ -35,11 +38,11 @@ OUTPUT_RECORD = cs.Struct(
     "SyncTurnParameter" / cs.Int8sl,
     cs.Padding(3),
 )
-OUTPUT_IOMAP = cs.Struct("Outputs" / cs.Array(3, OUTPUT_RECORD), "PwnFreq" / cs.Int8ul)
+OUTPUT_IOMAP = cs.Struct("Outputs" / cs.Array(OUTPUT_PORTS, OUTPUT_RECORD), "PwnFreq" / cs.Int8ul)
 
 
 
-#: Input IO map: four 20-byte records.
+#: Input IO map: one 20-byte record per port.
 INPUT_RECORD = cs.Struct(
     "CustomZeroOffset" / cs.Int16ul,
     "ADRaw" / cs.Int16ul,
@@ -56,7 +59,7 @@ INPUT_RECORD = cs.Struct(
     "InvalidData" / cs.Int8ul,
     cs.Padding(3),
 )
-INPUT_IOMAP = cs.Array(4, INPUT_RECORD)
+INPUT_IOMAP = cs.Array(INPUT_PORTS, INPUT_RECORD)
 
 
 def struct_of(con: cs.Struct) -> tuple[struct.Struct, tuple[str, ...]]:
@@ -104,6 +107,9 @@ def patch_records(image: bytearray, offset: int, data: bytes, record_size: int, 
 
 OUTPUT_RECORD_SIZE = OUTPUT_RECORD.sizeof()  # 32
 INPUT_RECORD_SIZE = INPUT_RECORD.sizeof()  # 20
-#: The screen in the Display module's IO map: 100×64 pixels, 8 rows of 100 bytes (§3).
+#: The screen in the Display module's IO map: 100×64 pixels, 8 rows of 100 bytes, each byte a column of 8 pixels
+#: (§3).
+DISPLAY_WIDTH = 100
+DISPLAY_HEIGHT = 64
 DISPLAY_SCREEN_OFFSET = 119
-DISPLAY_SCREEN_BYTES = 800
+DISPLAY_SCREEN_BYTES = DISPLAY_WIDTH * DISPLAY_HEIGHT // 8  # 800

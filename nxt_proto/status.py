@@ -7,7 +7,9 @@ family.  Every raise builds a fresh instance that carries the code, its meaning,
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import Final
 
 SUCCESS: Final = 0x00
@@ -19,6 +21,11 @@ class StatusCode:
     name: str  #: CamelCase, also the exception class name
     meaning: str
     family: str  #: "direct" or "loader"
+
+    @property
+    def constant(self) -> str:
+        """UPPER_SNAKE form of :attr:`name`, the member name in :class:`Status` (``OutOfRange`` → ``OUT_OF_RANGE``)."""
+        return re.sub(r"(?<!^)(?=[A-Z])", "_", self.name).upper()
 
 
 def _table(family: str, rows: str) -> dict[int, StatusCode]:
@@ -91,6 +98,13 @@ STATUS_CODES: Final[dict[int, StatusCode]] = {
         """,
     ),
 }
+
+
+#: Every code as an ``IntEnum`` derived from :data:`STATUS_CODES` (plus ``SUCCESS``), so code compares and sends
+#: ``Status.OUT_OF_RANGE`` instead of restating 0xC0.
+Status = IntEnum("Status", {"SUCCESS": SUCCESS, **{e.constant: c for c, e in STATUS_CODES.items()}},
+                 module=__name__)
+Status.__doc__ = "Status byte of a reply (reference §5); generated from STATUS_CODES."
 
 
 def meaning(code: int) -> str:

@@ -7,9 +7,9 @@ import struct
 import pytest
 
 from emulator import BrickConfig, VirtualBrick
-from emulator.display import SCREEN_OFFSET
 from nxt_proto import codec
 from nxt_proto.constants import ModuleId
+from nxt_proto.iomap import DISPLAY_SCREEN_OFFSET as SCREEN_OFFSET
 
 
 def req(brick, name, link="usb", /, **fields):
