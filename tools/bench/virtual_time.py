@@ -1,0 +1,99 @@
+"""Virtual time: simulated seconds per wall second of the balancing lab over emu://, every command encoded and
+decoded, against the bare plant step (the limit) measured in the same run.
+
+- ``plant``: ``World.step(0.001)`` of the NXTway-GS world alone (no firmware, no telegrams) — the ceiling;
+- ``brick``: ``VirtualBrick.tick()`` (firmware 1 ms pass + plant step), as the virtual clock runs it;
+- ``lab hil``: ``hil.labs.nxtway.run("emu://", mode="hil", link=…)`` — the LQR controller on the PC every 10 ms,
+  per period GetInputValues + ReadIOMap (+ GetBatteryLevel once a second) with replies and two no-reply
+  SetOutputStates, each telegram encoded by nxt_proto, handled by the brick and decoded; the link's latency is
+  spent in virtual time.
+
+Prints simulated s / wall s per path and the ratio to the plant step (target for the lab: ≥ 20×).
+Run: ``python tools/bench/virtual_time.py [--seconds S]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+
+from emulator import VirtualBrick
+from emulator.config import build_world
+from hil.labs import nxtway
+
+
+def machine() -> str:
+    return (f"machine: {os.cpu_count()} cores {platform.machine()} {platform.python_implementation()} "
+            f"{platform.python_version()}")
+
+
+def plant_rate(seconds: float) -> float:
+    import numpy as np
+
+    world = build_world(nxtway.nxtway_config(), np.random.default_rng(0))
+    n = int(seconds * 1000)
+    t0 = time.perf_counter()
+    step = world.step
+    for _ in range(n):
+        step(0.001)
+    return seconds / (time.perf_counter() - t0)
+
+
+def brick_rate(seconds: float) -> float:
+    brick = VirtualBrick(nxtway.nxtway_config(), seed=0)
+    t0 = time.perf_counter()
+    brick.run_for(int(seconds * 1000))
+    wall = time.perf_counter() - t0
+    brick.close()
+    return seconds / wall
+
+
+def _lab(seconds: float, link: str) -> tuple[float, float, dict]:
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        summary = nxtway.run("emu://", out, mode="hil", link=link, duration_s=seconds, plots=False)
+        wall = time.perf_counter() - t0
+    return summary["sim_seconds"], wall, summary
+
+
+def lab_rate(seconds: float, link: str) -> tuple[float, float, dict]:
+    """(marginal rate, whole-run rate, summary): the marginal rate divides the extra simulated time of a long run
+    over a short one by the extra wall time, so the fixed cost (LQR design, calibration, CSV) drops out."""
+    sim1, wall1, _ = _lab(1.0, link)
+    sim2, wall2, summary = _lab(seconds, link)
+    return (sim2 - sim1) / max(1e-9, wall2 - wall1), sim2 / wall2, summary
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per path (default 20)")
+    args = ap.parse_args(argv)
+    print(machine())
+    # best of 3: the least disturbed run, as timeit
+    rows = [("plant step (World.step, 1 ms)", max(plant_rate(args.seconds / 2) for _ in range(3)), None),
+            ("brick tick (firmware + plant)", max(brick_rate(args.seconds / 2) for _ in range(3)), None)]
+    import contextlib
+    import io
+
+    # (over link=bluetooth the robot falls — 2 round trips of ~60 ms do not fit a 10 ms period — and the run ends
+    # at the fall, so its rate says nothing; the lab's sweep reports that limit)
+    for link in ("none", "usb"):
+        with contextlib.redirect_stdout(io.StringIO()):
+            rate, whole, summary = lab_rate(args.seconds, link)
+        note = (f"whole run incl. design+calibration {whole:.1f}x; {summary['round_trips_per_period']:.2f} round "
+                f"trips + 2 no-reply per {summary['period_ms']:g} ms period, balanced={summary['balanced']}")
+        rows.append((f"lab nxtway hil over emu://?link={link}", rate, note))
+    limit = rows[0][1]
+    print(f"{'path':<42}{'sim s / wall s':>16}{'vs plant':>10}")
+    for name, rate, note in rows:
+        print(f"{name:<42}{rate:>16.1f}{rate / limit:>10.3f}" + (f"   {note}" if note else ""))
+    worst = min(rate for name, rate, _ in rows if name.startswith("lab"))
+    print(f"slowest lab {worst:.1f}x real time (target ≥ 20x): {'PASS' if worst >= 20 else 'FAIL'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
