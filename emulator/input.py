@@ -169,7 +169,7 @@ class Input:
     def __init__(self, devices: Mapping[int, Any] | None = None) -> None:
         devices = dict(devices or {})
         for port in devices:
-            if not 0 <= port < INPUT_PORTS:
+            if port not in range(INPUT_PORTS):
                 raise ValueError(f"Input: device on port {port!r}; the NXT has input ports 0..3 (sensor 1..4)")
         self._ports = [_InPort(devices.get(n) or NoDevice()) for n in range(INPUT_PORTS)]
         for p in self._ports:

@@ -164,9 +164,9 @@ class Output:
 
     def __init__(self, motors: Mapping[int, Any]) -> None:
         for port in motors:
-            if port not in (0, 1, 2):
+            if port not in range(OUTPUT_PORTS):
                 raise ValueError(f"Output: motor on port {port!r}; the NXT has output ports 0..2 (A..C)")
-        self._motors = [motors.get(p) for p in (0, 1, 2)]
+        self._motors = [motors.get(p) for p in range(OUTPUT_PORTS)]
         self._ports = [_Port() for _ in range(OUTPUT_PORTS)]
         for port, motor in zip(self._ports, self._motors):
             if motor is not None:
