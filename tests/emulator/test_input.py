@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
 from emulator.devices import AngleDevice, LightSensor, SoundSensor, TouchSensor
@@ -302,11 +300,17 @@ def test_iomap_read_and_write():
     assert bench.inp.pins(2).digi0 is True and bench.get(2).valid == 0
 
 
-def test_tick_is_cheap():
-    bench = Bench({0: TouchSensor(), 1: LightSensor(), 2: AngleDevice(1.0), 3: Raw()})
+def test_every_scaling_path_runs_each_pass():
+    # the tick's cost is measured by tools/bench/tick.py; here only that each pass reads every port
+    devices = {0: TouchSensor(), 1: LightSensor(), 2: AngleDevice(1.0), 3: Raw(700)}
+    bench = Bench(devices)
     for port, (t, m) in enumerate(((SWITCH, TRANSITIONCNT), (LIGHT_ACTIVE, PCT), (ANGLE, ANGLESTEPS), (SWITCH, RAW))):
         bench.mode(port, t, m)
-    n = 5000
-    t0 = time.perf_counter()
-    bench.run(n)
-    assert (time.perf_counter() - t0) / n * 1e6 < 80  # guard against allocation-heavy code, not a benchmark
+    bench.run(5000)
+    values = [bench.get(p) for p in range(4)]
+    assert all(v.valid == 1 for v in values)
+    assert [v.sensor_mode for v in values] == [TRANSITIONCNT, PCT, ANGLESTEPS, RAW]
+    assert values[3].raw_adc == values[3].scaled == 700
+    devices[3].raw = 300
+    bench.run(1)
+    assert bench.get(3).scaled == 300

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
@@ -469,15 +468,12 @@ def test_iomap_write_acts_through_update_flags():
     assert bench.out.read_iomap(96, 1) == bytes([4])
 
 
-def test_tick_is_cheap():
+def test_every_pass_drives_every_motor_once():
+    # the tick's cost is measured by tools/bench/tick.py; here only what each pass must do
     bench = Bench(fakes())
     bench.set(0, 50, MOTORON | BRAKE | REGULATED, REG_SPEED)
     bench.set(1, 50, MOTORON | BRAKE | REGULATED, REG_SYNC)
     bench.set(2, 50, MOTORON | BRAKE | REGULATED, REG_SYNC)
-    out = bench.out
-    n = 5000
-    t0 = time.perf_counter()
-    for t in range(n):
-        out.tick(t)
-    per_tick_us = (time.perf_counter() - t0) / n * 1e6
-    assert per_tick_us < 60  # generous: a guard against accidental allocation-heavy code, not a benchmark
+    bench.run(5000)
+    assert [len(m.drives) for m in bench.motors.values()] == [5000, 5000, 5000]
+    assert all(bench.obs(p)["run_state"] == RUNNING for p in (0, 1, 2))
