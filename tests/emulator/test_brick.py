@@ -89,35 +89,91 @@ def test_tick_advances_time_and_physics():
     assert obs["brick_ms"] == 500.0 and obs["m0_angle_deg"] > 50
 
 
-def test_realtime_paces_to_the_wall_clock():
+def wait_until(condition, timeout_s: float = 10.0) -> None:
+    """Poll ``condition`` until it holds; fail after ``timeout_s`` (a bound, never a pace)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "condition not reached before the deadline"
+        time.sleep(0.001)
+
+
+class SteppedWall:
+    """Stands in for the wall clock the real-time runner reads (``emulator.clock.time``): it moves only when the
+    test advances it, so the ticks the runner owes are known exactly."""
+
+    def __init__(self) -> None:
+        self.ms = 0
+        self._lock = threading.Lock()
+        self._started = False
+
+    def advance(self, ms: int) -> None:
+        with self._lock:
+            self.ms += ms
+
+    def perf_counter(self) -> float:
+        with self._lock:
+            if not self._started:  # the runner's start reading
+                self._started = True
+                return self.ms / 1000.0
+            # later readings sit half a ms past each whole ms, so int() of the elapsed ms never loses one to rounding
+            return (self.ms + 0.5) / 1000.0
+
+    def __getattr__(self, name: str):
+        return getattr(time, name)
+
+
+def test_realtime_runs_the_ticks_the_wall_clock_owes(monkeypatch):
+    import emulator.clock
+
+    wall = SteppedWall()
+    monkeypatch.setattr(emulator.clock, "time", wall)
     b = VirtualBrick()
     b.start_realtime()
     try:
         assert b.realtime
-        t0, ms0 = time.perf_counter(), b.now_ms
+        wall.advance(25)
+        wait_until(lambda: b.now_ms >= 25)
+        assert b.now_ms == 25
         replies = []
 
         def client():
             for _ in range(50):
                 replies.append(b.handle(codec.encode_request("GetOutputState", port=0)))
-                time.sleep(0.002)
+                wall.advance(1)
 
         threads = [threading.Thread(target=client) for _ in range(3)]
         for t in threads:
             t.start()
         for t in threads:
             t.join()
-        time.sleep(0.2)
-        elapsed_ms = (time.perf_counter() - t0) * 1000
-        advanced = b.now_ms - ms0
-        assert 0.7 * elapsed_ms < advanced <= elapsed_ms + 5
         assert all(r is not None and r[2] == 0 for r in replies) and len(replies) == 150
+        wait_until(lambda: b.now_ms >= 175)
+        assert b.now_ms == 175
+        # a backlog beyond max_burst (200 ms) is dropped, not run: brick time never runs away from the wall
+        wall.advance(1000)
+        wait_until(lambda: b.now_ms >= 375)
+        assert b.now_ms == 375 and b.clock.dropped_ms == 800
+        runner = b.clock._thread
     finally:
         b.stop_realtime()
-    assert not b.realtime
+    assert not b.realtime and not runner.is_alive()
     stopped = b.now_ms
-    time.sleep(0.05)
-    assert b.now_ms == stopped
+    wall.advance(100)
+    b.clock.sleep(0.010)  # back on the virtual clock: only the brick's own sleep moves time
+    assert b.now_ms == stopped + 10
+
+
+def test_realtime_on_the_real_wall_clock_never_runs_ahead():
+    b = VirtualBrick()
+    t0 = time.perf_counter()
+    b.start_realtime()
+    try:
+        wait_until(lambda: b.now_ms >= 20)
+        ticks = b.now_ms
+        elapsed_ms = (time.perf_counter() - t0) * 1000
+        assert ticks <= elapsed_ms + 1
+    finally:
+        b.stop_realtime()
 
 
 def test_on_disconnect_and_close_flush(tmp_path):

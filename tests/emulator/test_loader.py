@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -432,8 +431,7 @@ _CHILD = textwrap.dedent("""
             ok(b, "Write", handle=h, data=b"r")
         ok(b, "Close", handle=h)
         i += 1
-        if i == 3:
-            print("ready", flush=True)
+        print(i, flush=True)  # progress: the parent kills after a chosen number of passes
 """)
 
 
@@ -454,8 +452,11 @@ def test_sigkill_never_leaves_a_torn_file(tmp_path, run):
     child = subprocess.Popen([sys.executable, "-c", _CHILD, str(tmp_path)], env=env, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE)
     try:
-        assert child.stdout.readline().strip() == b"ready", child.stderr.read().decode()
-        time.sleep(float(rng.uniform(0.05, 0.6)))
+        # the kill lands somewhere inside pass n + 1, n chosen by the seed (not by how fast this host is)
+        n = int(rng.integers(3, 60))
+        for line in iter(child.stdout.readline, b""):
+            if int(line) >= n:
+                break
         assert child.poll() is None, child.stderr.read().decode()
     finally:
         child.send_signal(signal.SIGKILL)
