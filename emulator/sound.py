@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import struct
 
+from nxt_proto.constants import SOUND_LEVEL_MAX
 from nxt_proto.status import Status
 
 __all__ = ["Sound", "MIN_HZ", "MAX_HZ", "MIN_MS"]
@@ -34,7 +35,7 @@ class Sound:
         self.filename = ""
         self.loop = False
         self.until_ms = 0
-        self.volume = 4
+        self.volume = SOUND_LEVEL_MAX
 
     def tick(self, now_ms: int) -> None:
         if self.state == STATE_TONE and now_ms >= self.until_ms:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import struct
 
 from nxt_proto import codec
-from nxt_proto.constants import Property
+from nxt_proto.constants import SOUND_LEVEL_MAX, Property
 from nxt_proto.status import Status
 
 __all__ = ["Ui", "DEFAULT_SLEEP_MINUTES"]
@@ -37,7 +37,7 @@ class Ui:
         self.sleep_limit_ms = sleep_minutes * 60_000
         self.last_keepalive_ms = 0
         self.bt_on = 1
-        self.volume = 4
+        self.volume = SOUND_LEVEL_MAX
         self.power_offs: list[int] = []
 
     def tick(self, now_ms: int) -> None:
@@ -59,7 +59,7 @@ class Ui:
         prop, value = msg.property, msg.value
         if prop == Property.BT_ON_OFF and value <= 1:
             self.bt_on = value
-        elif prop == Property.SOUND_LEVEL and value <= 4:
+        elif prop == Property.SOUND_LEVEL and value <= SOUND_LEVEL_MAX:
             self.volume = value
             sound = getattr(self.brick, "sound", None)
             if sound is not None:
@@ -94,4 +94,4 @@ class Ui:
     def write_iomap(self, offset: int, data: bytes) -> None:
         raw = bytearray(self.read_iomap(0, self.iomap_size))
         raw[offset:offset + len(data)] = data
-        self.volume = min(raw[36], 4)
+        self.volume = min(raw[36], SOUND_LEVEL_MAX)

@@ -122,6 +122,10 @@ class Property(IntEnum):
     SLEEP_TIMEOUT = 2
 
 
+#: Loudest SOUND_LEVEL (volumes 0–4); a brick leaves the factory at it.
+SOUND_LEVEL_MAX = 4
+
+
 # Limits (§1, §2, §3, §4, §8).
 OUTPUT_PORTS = 3  #: A, B, C
 INPUT_PORTS = 4  #: sensor ports 1–4
