@@ -72,9 +72,11 @@ def test_motor_run_brake_idle(b, clock):
     readings = [m.get_tacho().tacho_count]
 
     def settled():
+        # at rest = three readings over 0.2 s within 2°: two could match while a served brick's process was
+        # briefly starved of CPU on a loaded host (its clock then stands still for a moment)
         _sleep(clock, 0.1)
         readings.append(m.get_tacho().tacho_count)
-        return abs(readings[-1] - readings[-2]) <= 2
+        return len(readings) >= 3 and max(readings[-3:]) - min(readings[-3:]) <= 2
 
     _until(clock, settled, 4.0, "the braked motor coming to rest")
     a = readings[-1]
@@ -95,7 +97,10 @@ def test_motor_turn_follows_physics(b, clock):
     m.turn(80, 360, brake=True)
     _sleep(clock, 0.2)
     moved = m.get_tacho().tacho_count - start
-    assert 330 <= moved <= 540  # nxt-python stops within its latency threshold; the rotor coasts a little
+    # nxt-python stops once within its threshold of the target (5° usb, 70° bluetooth), but it looks only every
+    # 0.1 s of its own wall-clock sleep plus a round trip, and then brakes: at 80 % power one poll interval is tens
+    # of degrees, and a host busy with other work stretches it (seen: 546° with a CPU hog and other test runs).
+    assert 290 <= moved <= 630
     m.idle()
 
 

@@ -18,8 +18,8 @@ from hil.labs import pid_observe, sysid
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="needs a pty")
 
 # 40 ms samples and a 0.4 s PRBS clock: the brick is paced to the wall clock, so the host's scheduling jitter is in
-# the samples; 40 ms keeps it small against the period.
-SHORT_SYSID = {"settle_s": 0.5, "duration_s": 4.0, "pulse_s": 0.6, "ts_s": 0.04, "switch_period_s": 0.4}
+# the samples; 40 ms keeps it small against the period.  The verification pulse is not asserted here: kept short.
+SHORT_SYSID = {"settle_s": 0.5, "duration_s": 4.0, "pulse_s": 0.2, "ts_s": 0.04, "switch_period_s": 0.4}
 # The pty's own default is the Bluetooth model (a pty stands in for /dev/rfcomm0); a 4 s record at the ~120 ms
 # period Bluetooth forces is too short to fit (that case is tested deterministically on emu://?link=bluetooth, and
 # nxt-python runs over the Bluetooth pty in tests/compat), so this lab run overrides the pty to USB latency.

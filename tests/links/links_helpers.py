@@ -49,7 +49,9 @@ def open_case(case: str, brick):
     else:
         kind = {"serial-pty": "pty", "tcp": "tcp", "nxt-server": "nxt_server"}[case]
         kw = {"pty": True} if kind == "pty" else {kind: ("127.0.0.1", 0)}
-        with Server(brick, **kw) as server:
+        # tcp and nxt-server at their wire's default model (bluetooth, usb); the pty has the same framing as tcp,
+        # so it runs without latency to keep the suite quick (its Bluetooth default is tested in test_serve.py)
+        with Server(brick, link={"pty": "none"}, **kw) as server:
             where = server.endpoints[kind]
             url = {"pty": f"serial://{where}", "tcp": f"tcp://{where}", "nxt_server": f"nxt-server://{where}"}[kind]
             with open_transport(url) as t:
