@@ -2,7 +2,10 @@
 
 A :class:`LinkModel` gives the one-way delay of a message of ``n_bytes`` (the telegram; framing is accounted inside)
 towards the brick and back to the host.  ``emu://?link=...`` advances the brick's virtual clock by these delays
-around each request; ``nxt-hil emulate --link ...`` holds replies back by them on the served endpoints.
+around each request; the served endpoints (``nxt-hil emulate``) hold requests and replies back by them, each endpoint
+by the model its wire implies unless ``--link`` says otherwise (pty and tcp ``bluetooth``, nxt-server ``usb``:
+``emulator.serve.DEFAULT_LINKS``).  ``none`` is no real link: host code that polls without sleeping (nxt-python's
+I²C status loop) outruns the brick on it.
 
 The numbers model the wire and the firmware, not the host: reference §1 (fw) says a USB telegram is read and
 answered within the firmware's 1 ms pass, and each change of direction over Bluetooth costs about 30 ms.  Host
