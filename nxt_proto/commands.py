@@ -13,10 +13,14 @@ import construct as cs
 
 from .constants import (
     BRICK_NAME_FIELD,
+    BT_CONNECTIONS,
+    DATALOG_ENTRY_BYTES,
     FILENAME_FIELD,
+    INPUT_PORTS,
     LS_BUFFER,
     MAILBOX_COUNT,
     MESSAGE_MAX_BYTES,
+    OUTPUT_PORTS,
     RegulationMode,
     RunState,
     SensorType,
@@ -64,9 +68,9 @@ def _filename(name: str = "filename", pattern: bool = False) -> FieldSpec:
     return f(name, AsciiZ(FILENAME_FIELD), what, pattern=pattern)
 
 
-_OUT_PORT = f("port", u8, "output port 0–2 (A–C)", lo=0, hi=2)
-_OUT_PORT_ALL = f("port", u8, "output port 0–2 (A–C), 0xFF = all", allowed=((0, 2), 0xFF))
-_IN_PORT = f("port", u8, "input port 0–3 (sensor 1–4)", lo=0, hi=3)
+_OUT_PORT = f("port", u8, "output port 0–2 (A–C)", lo=0, hi=OUTPUT_PORTS - 1)
+_OUT_PORT_ALL = f("port", u8, "output port 0–2 (A–C), 0xFF = all", allowed=((0, OUTPUT_PORTS - 1), 0xFF))
+_IN_PORT = f("port", u8, "input port 0–3 (sensor 1–4)", lo=0, hi=INPUT_PORTS - 1)
 _HANDLE = f("handle", u8, "file or search handle")
 _SIZE = f("size_bytes", u32, "file size in bytes")
 _MODULE_REPLY = (
@@ -169,7 +173,7 @@ DIRECT_COMMANDS: tuple[Command, ...] = (
     ], doc="Read a message a running program left in a queue."),
     _c(0x19, "DatalogRead", [f("remove", u8, "1 removes the entry", lo=0, hi=1)], [
         f("size", u8, "entry size"),
-        f("data", cs.Bytes(60), "entry, zero-padded to 60 bytes"),
+        f("data", cs.Bytes(DATALOG_ENTRY_BYTES), "entry, zero-padded to 60 bytes"),
     ], doc="Read the datalog queue."),
     _c(0x1A, "DatalogSetTimes", [f("sync_time_ms", u32, "synchronisation time in ms")],
        doc="Set the datalog time base."),
@@ -243,7 +247,7 @@ SYSTEM_COMMANDS: tuple[Command, ...] = tuple(
         _c(0x9B, "GetDeviceInfo", [], [
             f("name", AsciiZ(15, terminated=False), "brick name"),
             f("bt_address", cs.Bytes(7), "Bluetooth address (6 bytes + 0)"),
-            f("link_quality", cs.Array(4, u8), "signal strength of the four Bluetooth links"),
+            f("link_quality", cs.Array(BT_CONNECTIONS, u8), "signal strength of the four Bluetooth links"),
             f("free_flash_bytes", u32, "free user flash in bytes"),
         ], "Name, address, link quality and free flash."),
         _c(0xA0, "DeleteUserFlash", [], [], "Delete every user file."),

@@ -128,6 +128,8 @@ SOUND_LEVEL_MAX = 4
 
 # Limits (§1, §2, §3, §4, §8).
 OUTPUT_PORTS = 3  #: A, B, C
+BT_CONNECTIONS = 4  #: Bluetooth connection slots (0 = the master link, 1–3 slaves)
+DATALOG_ENTRY_BYTES = 60  #: one DatalogRead entry
 INPUT_PORTS = 4  #: sensor ports 1–4
 MAX_TELEGRAM_USB = 64  #: one bulk transfer
 MAX_DIRECT_TELEGRAM_BT = 64  #: a direct-command telegram including its type byte

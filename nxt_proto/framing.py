@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from .codec import REPLIES, REQUESTS
 from .commands import COMMANDS
 from .constants import (
+    BT_MESSAGE_MAX,
     BT_RECEIVE_BUFFER,
     MAX_TELEGRAM_USB,
     NXT_SERVER_CLOSE,
@@ -32,15 +33,15 @@ MIN_TELEGRAM = 2
 #: Largest Bluetooth message a brick accepts: its 128-byte receive buffer; only an extended WRITE (0x83) may be
 #: longer, and it still has a 16-bit length.
 MAX_BT_REQUEST = BT_RECEIVE_BUFFER
-MAX_BT_EXTENDED_WRITE = 0xFFFF
+MAX_BT_EXTENDED_WRITE = BT_MESSAGE_MAX
 #: Largest Bluetooth message a client accepts (an extended READ reply is requested + 6 bytes).
-MAX_BT_REPLY = 0xFFFF
+MAX_BT_REPLY = BT_MESSAGE_MAX
 
 
 def bt_frame(telegram: bytes) -> bytes:
     """Prefix a telegram with its 2-byte little-endian length."""
-    if not MIN_TELEGRAM <= len(telegram) <= 0xFFFF:
-        raise FramingError(f"a Bluetooth message holds 2..65535 bytes, got {len(telegram)}")
+    if not MIN_TELEGRAM <= len(telegram) <= BT_MESSAGE_MAX:
+        raise FramingError(f"a Bluetooth message holds {MIN_TELEGRAM}..{BT_MESSAGE_MAX} bytes, got {len(telegram)}")
     return _LEN.pack(len(telegram)) + telegram
 
 
