@@ -41,19 +41,35 @@ def _stopped_cleanly(served: ServedProcess) -> None:
     assert status == 0, f"emulator.serve exited with {status}: {served.log[-2000:]}"
 
 
+# A record whose loop overran more than this many 40 ms periods was taken on a starved host (the sample instants
+# are not the ones the lab asked for); it is taken again once, on a fresh served brick, before anything is asserted.
+MAX_OVERRUNS = 3
+
+
+def _served_sysid(kind: str, tmp_path: Path) -> dict:
+    for attempt in (1, 2):
+        with _served(kind, "--seed", "2", *LINK_ARGS[kind]) as served:
+            assert f"{kind} {served.endpoints[kind]} (link model usb)" in served.log
+            s = sysid.run(served.url(kind), tmp_path / f"run{attempt}", **SHORT_SYSID)
+            _stopped_cleanly(served)
+        if s["overruns"] <= MAX_OVERRUNS:
+            break
+    assert s["overruns"] <= MAX_OVERRUNS, f"the host was too busy for a 40 ms loop, twice ({s['overruns']} overruns)"
+    return s
+
+
 @pytest.mark.parametrize("kind", ["pty", "nxt_server"])
 def test_sysid_over_a_served_link(kind: str, tmp_path: Path) -> None:
-    with _served(kind, "--seed", "2", *LINK_ARGS[kind]) as served:
-        assert f"{kind} {served.endpoints[kind]} (link model usb)" in served.log
-        s = sysid.run(served.url(kind), tmp_path, **SHORT_SYSID)
-        _stopped_cleanly(served)
+    s = _served_sysid(kind, tmp_path)
     assert "plant" not in s and not s["emulated"]  # nothing read behind the wire
     assert s["round_trip_s"] < 0.02 and s["ts_s"] == SHORT_SYSID["ts_s"]  # USB latency: the period is kept
     # The plant is known from the configuration: default motor at the battery voltage read over the wire.
     gain, tau = linearised_tf(MotorParams(), s["battery_mv"])
-    assert s["dc_gain"] == pytest.approx(gain, rel=TOL["gain"])
-    assert s["tau_s"] == pytest.approx(tau, rel=TOL["tau"])
-    assert s["fit_validation_percent"] > TOL["fit_percent"]
+    seen = (f"gain {s['dc_gain']:.2f} (plant {gain:.2f}), tau {s['tau_s']:.4f} s (plant {tau:.4f}), fit "
+            f"{s['fit_validation_percent']:.1f} %, {s['overruns']} overruns")
+    assert s["dc_gain"] == pytest.approx(gain, rel=TOL["gain"]), seen
+    assert s["tau_s"] == pytest.approx(tau, rel=TOL["tau"]), seen
+    assert s["fit_validation_percent"] > TOL["fit_percent"], seen
 
 
 def test_pid_observe_over_nxt_server(tmp_path: Path) -> None:
