@@ -3,8 +3,9 @@ reply bytes out) but without a wire.
 
 Query parameters (keywords of the same name override them): ``config`` (a brick TOML file), ``seed`` (int),
 ``link`` (``none`` | ``usb`` | ``bluetooth``: the latency model, and what the brick is told the link is) and
-``clock`` (``virtual`` | ``realtime``).  ``open_transport("emu://", brick=b)`` uses an existing brick (not closed
-with the transport).
+``clock`` (``virtual`` | ``realtime``); any other key, a seed that is no integer or a missing config file is refused
+with a :class:`~hil.errors.LinkError` naming it (:func:`parse_url`).  ``open_transport("emu://", brick=b)`` uses an
+existing brick (not closed with the transport).
 
 On the virtual clock time moves only when the host waits: ``request`` advances the brick by the model's
 to-brick delay, lets it handle the telegram, then advances by the to-host delay; ``clock.sleep(s)`` advances it by
@@ -22,7 +23,7 @@ from ..errors import LinkError, LinkTimeout
 from ._url import query
 from .base import BLUETOOTH_LIMITS, USB_LIMITS, WALL_CLOCK, Transport
 
-__all__ = ["EmuTransport", "BrickClock", "transport_class"]
+__all__ = ["EmuTransport", "BrickClock", "transport_class", "parse_url", "check_url", "QUERY_KEYS"]
 
 
 class BrickClock:
@@ -54,22 +55,62 @@ class BrickClock:
         return f"BrickClock(t={self.monotonic():.3f} s)"
 
 
+#: The query keys ``emu://`` understands (anything else is refused, so a typo does not pass silently).
+QUERY_KEYS = ("config", "seed", "link", "clock")
+_CLOCKS = ("virtual", "realtime")
+
+
+def parse_url(url: str) -> dict[str, object]:
+    """The checked query of an ``emu://`` URL: ``{"config": str|None, "seed": int, "link": str, "clock": str}``.
+
+    Raises :class:`~hil.errors.LinkError` naming the URL and the parameter: unknown keys (listing the known ones),
+    a seed that is no integer, an unknown link model or clock, a config file that does not exist.
+    """
+    import os
+
+    from emulator.linkmodel import LINK_MODELS
+
+    params = query(url)
+    unknown = sorted(set(params) - set(QUERY_KEYS))
+    if unknown:
+        raise LinkError(f"{url!r}: unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(unknown)}; "
+                        f"emu:// knows {', '.join(QUERY_KEYS)}", url)
+    try:
+        seed = int(params.get("seed", "0"))
+    except ValueError:
+        raise LinkError(f"{url!r}: seed={params['seed']!r} is not an integer", url) from None
+    link = params.get("link", "none")
+    if link not in LINK_MODELS:
+        raise LinkError(f"{url!r}: link={link!r}; expected one of {', '.join(LINK_MODELS)}", url)
+    clock = params.get("clock", "virtual")
+    if clock not in _CLOCKS:
+        raise LinkError(f"{url!r}: clock={clock!r}; expected {' or '.join(_CLOCKS)}", url)
+    config = params.get("config") or None
+    if config is not None and not os.path.isfile(config):
+        raise LinkError(f"{url!r}: config={config!r}: no such file", url)
+    return {"config": config, "seed": seed, "link": link, "clock": clock}
+
+
+def check_url(url: str) -> None:
+    """Raise :class:`~hil.errors.LinkError` if ``url`` is no valid ``emu://`` URL (see :func:`parse_url`)."""
+    parse_url(url)
+
+
 class EmuTransport(Transport):
     def __init__(self, url: str = "emu://", brick=None, config: str | None = None, seed: int | None = None,
                  link: str | None = None, clock: str | None = None):
         super().__init__(url)
-        params = query(url)
-        model_name = link or params.get("link", "none")
-        clock_name = clock or params.get("clock", "virtual")
-        if clock_name not in ("virtual", "realtime"):
-            raise LinkError(f"{url!r}: clock={clock_name!r}; expected virtual or realtime", url)
+        params = parse_url(url)
+        model_name = link or params["link"]
+        clock_name = clock or params["clock"]
+        if clock_name not in _CLOCKS:
+            raise LinkError(f"{url!r}: clock={clock_name!r}; expected {' or '.join(_CLOCKS)}", url)
         self.model = get_link_model(model_name)
         self.link = "emu" if self.model.name == "none" else self.model.name
         self.max_read, self.max_write = BLUETOOTH_LIMITS if self.link == "bluetooth" else USB_LIMITS
         self._owned = brick is None
         if brick is None:
-            brick = _make_brick(config or params.get("config"), int(seed if seed is not None
-                                                                    else params.get("seed", 0)))
+            brick = _make_brick(config or params["config"], int(seed if seed is not None else params["seed"]))
         self.brick = brick
         self.realtime = clock_name == "realtime"
         self._started_realtime = False

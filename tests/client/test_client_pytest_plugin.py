@@ -42,3 +42,29 @@ def test_importing_the_plugin_is_cheap():
     code = "import sys, hil.pytest_plugin; print(sorted(m for m in sys.modules if m.startswith(('hil', 'emulator'))))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60).stdout
     assert out.strip() == "['hil', 'hil.pytest_plugin']"
+
+
+def test_short_brick_names_become_urls():
+    from hil.pytest_plugin import normalise_url
+
+    assert [normalise_url(v) for v in ("usb", "USB", "usb:001653ABCDEF", "/dev/rfcomm0", "COM5", "com12",
+                                       "usb://", "tcp://h:1", "emu://?seed=2")] == [
+        "usb://", "usb://", "usb://001653ABCDEF", "serial:///dev/rfcomm0", "serial://COM5", "serial://com12",
+        "usb://", "tcp://h:1", "emu://?seed=2"]
+    assert normalise_url("COMPUTER") == "COMPUTER"  # not a COM port: left for the check to refuse
+
+
+def test_a_device_path_runs_over_serial(tmp_path):
+    res = _run_pytest(tmp_path, "--nxt-brick", "/dev/nxt-hil-no-such-device", "-k", "url")
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "URL serial:///dev/nxt-hil-no-such-device" in res.stdout
+
+
+def test_a_bad_url_is_one_usage_error_naming_the_option(tmp_path):
+    res = _run_pytest(tmp_path, "--nxt-brick", "emu://?sede=3")
+    assert res.returncode == 4, res.stdout + res.stderr  # pytest's usage-error exit code: no test ran
+    err = res.stderr
+    assert err.count("--nxt-brick 'emu://?sede=3'") == 1 and "unknown parameter sede" in err
+    assert "config, seed, link, clock" in err and "passed" not in res.stdout and "Traceback" not in err
+    res = _run_pytest(tmp_path, "--nxt-brick", "nope")
+    assert res.returncode == 4 and "--nxt-brick 'nope'" in res.stderr and "is not a link URL" in res.stderr
