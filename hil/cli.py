@@ -6,7 +6,11 @@ registers ``lab``/``demo`` through it — either by calling :func:`register_comm
 ``register(register_command)``.
 
 Exit codes: 0 success; 1 the brick or link failed (a status error, a time-out, a replay that differs);
-2 bad input (the message names what was wrong; never a traceback); 130 interrupted.
+2 bad input (the message names what was wrong; never a traceback); 130 interrupted.  Errors are one line on stderr,
+``nxt-hil: COMMAND: what was wrong``.
+
+Start-up stays fast: only the chosen command's arguments are declared (a lab's flags import that lab), and each
+command imports what it needs when it runs, so ``decode``, ``info`` and ``--help`` never load scipy or matplotlib.
 """
 
 from __future__ import annotations
@@ -20,13 +24,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["main", "register_command", "CliError", "Command"]
+__all__ = ["main", "register_command", "CliError", "Command", "check_brick_url"]
 
 DEFAULT_BRICK = "emu://"
 
 
 class CliError(Exception):
-    """Bad input on the command line: printed as ``nxt-hil: error: …`` with exit code 2."""
+    """Bad input on the command line: printed as ``nxt-hil: COMMAND: …`` with exit code 2."""
 
 
 @dataclass(frozen=True)
@@ -53,14 +57,18 @@ def register_command(name: str, add_arguments: Callable[[argparse.ArgumentParser
 
 # -- helpers -------------------------------------------------------------------------------------------------------
 
-def _check_url(url: str) -> None:
+def check_brick_url(url: str) -> None:
+    """Raise :class:`CliError` (exit 2) naming ``--brick`` when ``url`` is no valid link URL; opens nothing."""
     from .errors import LinkError
-    from .transports import module_for
+    from .transports import check_url
 
     try:
-        module_for(url)
+        check_url(url)
     except LinkError as exc:
         raise CliError(f"--brick {exc}") from None
+
+
+_check_url = check_brick_url
 
 
 def _transport(args: argparse.Namespace):
@@ -178,6 +186,7 @@ def _files_args(p: argparse.ArgumentParser) -> None:
     get = sub.add_parser("get", help="download a file")
     get.add_argument("name")
     get.add_argument("-o", "--out", help="local path (default: the name; '-' = stdout)")
+    get.add_argument("-f", "--force", action="store_true", help="replace an existing local file")
     put = sub.add_parser("put", help="upload a file")
     put.add_argument("path")
     put.add_argument("--name", help="name on the brick (default: the file's base name)")
@@ -198,15 +207,19 @@ def _files(args: argparse.Namespace) -> int:
                 _out(f"{f.size_bytes:>8}  {f.name}")
             _out(f"{len(listing)} file(s)")
         elif args.files_cmd == "get":
+            dest = args.out or args.name
+            if dest != "-" and os.path.exists(dest) and not args.force:
+                # checked before the download: nothing is read from the brick only to be thrown away
+                raise CliError(f"local file {dest!r} exists; pass --force to replace it (or -o PATH)")
             data = b.download(args.name, progress_bar(f"get {args.name}"))
-            if args.out == "-":
+            if dest == "-":
                 sys.stdout.buffer.write(data)
             else:
-                with open(args.out or args.name, "wb") as fh:
+                with open(dest, "wb") as fh:
                     fh.write(data)
         elif args.files_cmd == "put":
             if not os.path.isfile(args.path):
-                raise CliError(f"files put: no such local file {args.path!r}")
+                raise CliError(f"no such local file {args.path!r}")
             name = args.name or os.path.basename(args.path)
             b.upload(args.path, name, progress_bar(f"put {name}"), overwrite=args.force)
         else:
@@ -518,21 +531,56 @@ def _load_labs() -> None:
         register(register_command)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``nxt-hil`` parser.  Given the ``argv`` about to be parsed, only the command it names gets its arguments
+    declared (the others are listed by name and help), so that start-up does not import every lab; without it,
+    every command is complete."""
     _load_labs()
     parser = argparse.ArgumentParser(prog="nxt-hil", description="LEGO NXT hardware-in-the-loop bridge and "
                                                                  "firmware emulator")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     default_brick = os.environ.get("NXT_BRICK", DEFAULT_BRICK)
+    chosen = None if argv is None else (argv[0] if argv and argv[0] in _REGISTRY else "")
     for cmd in _REGISTRY.values():
         p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        p.set_defaults(_run=cmd.run)
+        if chosen is not None and cmd.name != chosen:
+            continue
         p.add_argument("--brick", default=default_brick, metavar="URL",
                        help=f"brick URL: emu://, usb://, bt://ADDR, serial://PATH, tcp://HOST:PORT "
                             f"(default {default_brick})")
         cmd.add_arguments(p)
-        p.set_defaults(_run=cmd.run)
     return parser
+
+
+def _label(args: argparse.Namespace) -> str:
+    """``files get``, ``lab sysid``, ``decode``: the command as typed, for error messages."""
+    sub = next((getattr(args, k) for k in ("files_cmd", "trace_cmd", "name") if isinstance(getattr(args, k, None),
+                                                                                            str)), None)
+    return f"{args.command} {sub}" if sub else args.command
+
+
+def _error_text(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    return str(exc) or type(exc).__name__
+
+
+def _exit_code(exc: BaseException) -> int | None:
+    """2 for bad input, 1 for a brick or link failure, None for a bug (the traceback is then worth having)."""
+    from nxt_proto.status import NXTError
+
+    if isinstance(exc, (CliError, ValueError)):
+        return 2
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return 2  # a local file: a path the user gave
+    if isinstance(exc, (NXTError, OSError)):
+        return 1
+    labs = sys.modules.get("hil.labs.common")
+    if labs is not None and isinstance(exc, labs.LabError):
+        return 1
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -540,7 +588,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .brick import install_signal_handlers
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
+    parser = build_parser(argv)
     passthrough = _REGISTRY.get(argv[0]) if argv else None
     try:
         if passthrough is not None and passthrough.passthrough:
@@ -556,22 +604,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = args._run(args)
         return 0 if code is None else int(code)
-    except (CliError, ValueError) as exc:
-        print(f"nxt-hil {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except (OSError, TimeoutError) as exc:
-        print(f"nxt-hil {args.command}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
-        print(f"nxt-hil {args.command}: interrupted", file=sys.stderr)
+        print(f"nxt-hil: {_label(args)}: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:
-        from nxt_proto.status import NXTError
-
-        if isinstance(exc, NXTError):
-            print(f"nxt-hil {args.command}: {exc}", file=sys.stderr)
-            return 1
-        raise
+        code = _exit_code(exc)
+        if code is None:
+            raise
+        print(f"nxt-hil: {_label(args)}: {_error_text(exc)}", file=sys.stderr)
+        return code
     finally:
         restore()
 

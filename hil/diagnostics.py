@@ -3,6 +3,10 @@
 On ``emu://`` the clock is virtual, so the numbers are the link model's (``emu://?link=bluetooth``); on a real link
 they include the host's OS, driver and Python time (reference §1: USB ~10–20 ms, Bluetooth ~100–150 ms per sensor
 read in host loops).
+
+Each report says what the transport knows about its link and labels it as such (:func:`hil.transports.link_info`):
+on ``emu://`` the latency model, elsewhere only the framing — ``tcp://`` always speaks Bluetooth framing, whatever
+latency model the server behind it applies.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ PROBES = {"KeepAlive": "keep_alive", "GetBatteryLevel": "get_battery_level_mv"}
 @dataclass(frozen=True)
 class LinkReport:
     url: str
-    link: str
+    link: str  #: the link model (emu://) or the framing (every other transport), see ``link_kind``
     command: str
     n: int
     min_ms: float
@@ -32,9 +36,11 @@ class LinkReport:
     p95_ms: float
     max_ms: float
     rate_hz: float  #: back-to-back requests per second
+    link_kind: str = "framing"  #: "link model" or "framing": what ``link`` is
 
     def __str__(self) -> str:
-        return (f"{self.url} ({self.link}): {self.n} × {self.command}: round trip min {self.min_ms:.3f} ms, "
+        return (f"{self.url} ({self.link_kind} {self.link}): {self.n} × {self.command}: "
+                f"round trip min {self.min_ms:.3f} ms, "
                 f"median {self.median_ms:.3f} ms, p95 {self.p95_ms:.3f} ms, max {self.max_ms:.3f} ms; "
                 f"{self.rate_hz:.1f} requests/s")
 
@@ -60,9 +66,12 @@ def measure_latency(brick: Brick, n: int = 50, command: str = "KeepAlive") -> Li
         rtt[i] = clock.monotonic() - t0
     total = clock.monotonic() - start
     ms = rtt * 1e3
-    return LinkReport(brick.url, getattr(brick.transport, "link", "?"), command, n, float(ms.min()),
+    from .transports import link_info
+
+    link, kind = link_info(brick.transport)
+    return LinkReport(brick.url, link, command, n, float(ms.min()),
                       float(np.median(ms)), float(np.percentile(ms, 95)), float(ms.max()),
-                      float(n / total) if total > 0 else float("inf"))
+                      float(n / total) if total > 0 else float("inf"), kind)
 
 
 def measure_rate(brick: Brick, n: int = 50, command: str = "KeepAlive") -> float:
