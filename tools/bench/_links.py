@@ -21,8 +21,9 @@ HERE = Path(__file__).resolve().parent
 
 
 def machine() -> str:
+    load = ", load average {:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
     return (f"machine: {os.cpu_count()} cores {platform.machine()} {platform.python_implementation()} "
-            f"{platform.python_version()}")
+            f"{platform.python_version()}{load}")
 
 
 class EchoProcess:

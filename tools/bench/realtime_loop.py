@@ -19,8 +19,9 @@ from hil.loop import ControlLoop
 
 
 def machine() -> str:
+    load = ", load average {:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
     return (f"machine: {os.cpu_count()} cores {platform.machine()} {platform.python_implementation()} "
-            f"{platform.python_version()}")
+            f"{platform.python_version()}{load}")
 
 
 def run(seconds: float, rate_hz: float, calls: bool):

@@ -34,8 +34,9 @@ REPLY_LEN = 2 + 25
 
 
 def machine() -> str:
+    load = ", load average {:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
     return (f"machine: {os.cpu_count()} cores {platform.machine()} {platform.python_implementation()} "
-            f"{platform.python_version()}")
+            f"{platform.python_version()}{load}")
 
 
 # -- the server process --------------------------------------------------------------------------------------

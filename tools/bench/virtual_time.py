@@ -26,8 +26,9 @@ from hil.labs import nxtway
 
 
 def machine() -> str:
+    load = ", load average {:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
     return (f"machine: {os.cpu_count()} cores {platform.machine()} {platform.python_implementation()} "
-            f"{platform.python_version()}")
+            f"{platform.python_version()}{load}")
 
 
 def plant_rate(seconds: float) -> float:
