@@ -22,7 +22,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 __all__ = ["main", "register_command", "CliError", "Command", "check_brick_url"]
 
@@ -531,12 +531,21 @@ def _load_labs() -> None:
         register(register_command)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's one-line error format: ``nxt-hil: lab sysid: argument --duration: …`` (exit 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        command = self.prog.partition(" ")[2]
+        where = f"{command}: " if command else ""
+        self.exit(2, f"nxt-hil: {where}{message} (see `{self.prog} --help`)\n")
+
+
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     """The ``nxt-hil`` parser.  Given the ``argv`` about to be parsed, only the command it names gets its arguments
     declared (the others are listed by name and help), so that start-up does not import every lab; without it,
     every command is complete."""
     _load_labs()
-    parser = argparse.ArgumentParser(prog="nxt-hil", description="LEGO NXT hardware-in-the-loop bridge and "
+    parser = _Parser(prog="nxt-hil", description="LEGO NXT hardware-in-the-loop bridge and "
                                                                  "firmware emulator")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

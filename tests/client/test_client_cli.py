@@ -42,6 +42,7 @@ def test_decode_bluetooth_prefix(capsys):
 def test_bad_input_exits_2_with_a_message(capsys, argv, needle):
     code, out, err = run(capsys, *argv)
     assert code == 2 and needle in err and "Traceback" not in err
+    assert err.startswith("nxt-hil: ") and len(err.strip().splitlines()) == 1, err  # parse errors too
 
 
 def test_info(capsys):
