@@ -43,7 +43,9 @@ from hil.cart_control import (
 )
 from hil.datalog import Recorder
 from hil.labs.common import FixedRate, is_emu, print_table, write_summary
+from hil.labs.flags import positive
 from hil.labs.nxtway import with_query
+from hil.transports import link_info
 from nxt_proto.constants import OutputMode, RegulationMode, RunState, SensorMode, SensorType
 
 NAME = "cart"
@@ -298,10 +300,18 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/cart", **options: 
     short = bool(options.pop("short", False))
     o = {**DEFAULTS, **({"move_s": 4.5, "swing_s": 5.0} if short else {}),
          **{k: v for k, v in options.items() if v is not None}}
+    if not float(o["period_ms"]) > 0:
+        raise ValueError(f"cart: period_ms (--period-ms) must be > 0 ms, got {o['period_ms']!r}")
+    if not float(o["move_s"]) > 0:
+        raise ValueError(f"cart: move_s (--duration) must be > 0 s, got {o['move_s']!r}")
+    if o["link"] is not None and not is_emu(brick_url):
+        raise ValueError(f"cart: link (--link {o['link']}) chooses the emulated link's latency model (emu:// only); "
+                         f"over {brick_url} the link is what the URL connects to")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     with open_rig(brick_url, o) as brick:
+        link, link_kind = link_info(brick.transport)
         t_start = brick.clock.monotonic()
         hand = Hand(brick)
         rig = Rig(brick, o["gear"])
@@ -341,7 +351,8 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/cart", **options: 
     summary: dict[str, Any] = {
         "lab": NAME,
         "brick": brick_url,
-        "link": o["link"] or "emu",
+        "link": link,
+        "link_kind": link_kind,
         "period_ms": float(o["period_ms"]),
         "identification": {"omega0_rad_per_s": fit.omega0_rad_per_s, "zeta": fit.zeta,
                            "zeta_log_decrement": fit.zeta_log_decrement, "period_s": fit.period_s,
@@ -420,10 +431,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None)
-    p.add_argument("--period-ms", type=float, default=None)
+    p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None,
+                   help="emu:// only: the link's latency model (default: the URL's)")
+    p.add_argument("--period-ms", type=positive("--period-ms", "ms"), default=None)
     p.add_argument("--move", type=float, default=None, metavar="M", help="cart move [m]")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="length of each move [s]")
+    p.add_argument("--duration", type=positive("--duration", "s"), default=None, metavar="S",
+                   help="length of each move [s]")
     p.add_argument("--q-theta", type=float, default=None, help="LQR sway weight [1/rad²]")
     p.add_argument("--seed", type=int, default=None)
 

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from hil.labs import LABS, lab_module
+from hil.labs.flags import existing_file, in_range, non_negative, positive
 
 #: --duration means the main record of each lab.
 _DURATION_KEY = {"pid-observe": "duration_s", "sysid": "duration_s", "pid-position": "step_s",
@@ -42,20 +43,22 @@ def _motor_lab_args(p: argparse.ArgumentParser) -> None:
                    help="emu:// only: the link's latency model")
     p.add_argument("--seed", type=int, default=None, help="emu:// only: the emulator's random seed")
     p.add_argument("--port", choices=("A", "B", "C"), default=None, help="motor port (default B)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration", type=positive("--duration", "s"), default=None, metavar="S",
                    help="length of the main record [s] (pid-observe, sysid: the run; pid-position, model-pid: "
                         "each step response)")
-    p.add_argument("--ts", type=float, default=None, metavar="S", help="loop / sample period [s]")
+    p.add_argument("--ts", type=positive("--ts", "s"), default=None, metavar="S", help="loop / sample period [s]")
     p.add_argument("--setpoint", type=float, default=None, metavar="DEG", help="pid-position, model-pid: setpoint")
-    p.add_argument("--switch-period", type=float, default=None, metavar="S",
+    p.add_argument("--switch-period", type=positive("--switch-period", "s"), default=None, metavar="S",
                    help="sysid: PRBS clock (the seed: 2 s = 0.5 Hz)")
-    p.add_argument("--friction", type=float, default=None, metavar="NM",
+    p.add_argument("--friction", type=non_negative("--friction", "N·m"), default=None, metavar="NM",
                    help="pid-observe on emu://: friction torque 3–5 s (0: none)")
-    p.add_argument("--overshoot", type=float, default=None, metavar="PCT", help="model-pid: overshoot spec")
-    p.add_argument("--settling", type=float, default=None, metavar="S", help="model-pid: 2 %% settling-time spec")
+    p.add_argument("--overshoot", type=in_range("--overshoot", 0, 100, "%"), default=None, metavar="PCT",
+                   help="model-pid: overshoot spec")
+    p.add_argument("--settling", type=positive("--settling", "s"), default=None, metavar="S",
+                   help="model-pid: 2 %% settling-time spec")
     p.add_argument("--no-friction-compensation", action="store_true",
                    help="model-pid: do not add the friction PWM measured by sysid")
-    p.add_argument("--model-from", type=Path, default=None, metavar="JSON",
+    p.add_argument("--model-from", type=existing_file("--model-from"), default=None, metavar="JSON",
                    help="model-pid: use the model of a sysid summary.json instead of running sysid")
 
 
@@ -84,8 +87,28 @@ def _lab_options(args: argparse.Namespace) -> dict[str, Any]:
     return opts
 
 
+def _reject_emu_only(args: argparse.Namespace) -> None:
+    """--link/--seed/--friction shape the emulated brick; on a real one they would be silently ignored."""
+    from hil.cli import CliError
+    from hil.labs.common import is_emu
+
+    if is_emu(args.brick):
+        return
+    given = [f"--{k.replace('_', '-')}" for k in ("link", "seed") if getattr(args, k, None) is not None]
+    if getattr(args, "friction", None) is not None:
+        given.append("--friction")
+    if given:
+        raise CliError(f"{', '.join(given)} only appl{'ies' if len(given) == 1 else 'y'} to emu:// (the emulated "
+                       f"brick); --brick is {args.brick}")
+
+
 def _lab(args: argparse.Namespace) -> int:
+    from hil.cli import check_brick_url
+
+    check_brick_url(args.brick)
     module = lab_module(args.name)
+    if args.name not in _OWN_FLAGS:
+        _reject_emu_only(args)
     out = args.out if args.out is not None else Path("out") / args.name
     opts = module.options_from(args) if args.name in _OWN_FLAGS else _lab_options(args)
     module.run(args.brick, out, **{k: v for k, v in opts.items() if v is not None})
@@ -101,7 +124,10 @@ def _demo_args(p: argparse.ArgumentParser) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    from hil.cli import check_brick_url
     from hil.labs import demo
+
+    check_brick_url(args.brick)
 
     demo.run(args.brick, args.out, short=args.short, seed=args.seed, link=args.link)
     return 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 import html
 import importlib
 import json
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -51,6 +52,37 @@ def _flatten(d: Any, prefix: str = "") -> list[tuple[str, Any]]:
     else:
         out.append((prefix[:-1], d))
     return out
+
+
+def _nxtway_rows(s: dict[str, Any]) -> list[tuple]:
+    """What says whether the robot balanced, and under what conditions."""
+    rows: list[tuple] = [
+        ("nxtway: balanced", bool(s.get("balanced")), ""),
+        ("nxtway: max |pitch|", s.get("max_abs_pitch_deg", math.nan), "°"),
+    ]
+    if s.get("push_deg_per_s"):
+        rows.append((f"nxtway: tilt after a {s['push_deg_per_s']:g} °/s push", s.get("push_tilt_deg", math.nan), "°"))
+    link = s.get("link") if s.get("mode") == "hil" else "none in the loop"
+    rows.append(("nxtway: mode / link / period", f"{s.get('mode')} / {link} / {s.get('period_ms', 0):g}", "ms"))
+    return rows
+
+
+def _cart_rows(s: dict[str, Any]) -> list[tuple]:
+    """Residual sway after the move: the naive LQR against the two sway-minimising controllers."""
+    sway = s.get("residual_sway_deg", {})
+    red = s.get("sway_reduction", {})
+    pct = [f"{100 * red[k]:.0f}" if isinstance(red.get(k), (int, float)) and math.isfinite(red[k]) else "—"
+           for k in ("lqr_sway", "zv_shaped")]
+    return [
+        ("cart: residual sway naive / LQR-sway / ZV-shaped",
+         " / ".join(f"{sway[k]:.2f}" if isinstance(sway.get(k), (int, float)) else "—"
+                    for k in ("naive", "lqr_sway", "zv_shaped")), "°"),
+        ("cart: sway reduction LQR-sway / ZV-shaped", " / ".join(pct), "%"),
+    ]
+
+
+#: The demo table's rows per optional lab (its summary → rows).
+_ROWS: dict[str, Callable[[dict[str, Any]], list[tuple]]] = {"nxtway": _nxtway_rows, "cart": _cart_rows}
 
 
 def write_index(out: Path, sections: list[tuple[str, str, dict[str, Any] | None, str]]) -> Path:
@@ -141,9 +173,7 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/demo", *, short: b
     for sub, _, _title in OPTIONAL_LABS:
         s = results.get(sub)
         if isinstance(s, dict) and "error" not in s:
-            for k, v in list(s.items()):
-                if isinstance(v, (int, float)):
-                    rows.append((f"{sub}: {k}", v, ""))
+            rows += _ROWS[sub](s)
         elif isinstance(s, dict):
             rows.append((f"{sub}", s["error"], ""))
     rows.append(("wall time", sum(timings.values()), "s"))

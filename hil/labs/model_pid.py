@@ -66,8 +66,15 @@ def _load_model(o: dict[str, Any], brick_url: str, out: Path) -> tuple[dict[str,
         friction = float(o["friction_pwm_percent"] or 0.0)
         return dict(o["model"]), friction, "given"
     if o["model_from"] is not None:
-        s = json.loads(Path(o["model_from"]).read_text(encoding="utf-8"))
-        return s["model"], float(s.get("friction_pwm_percent", 0.0)), str(o["model_from"])
+        path = Path(o["model_from"])
+        try:
+            s = json.loads(path.read_text(encoding="utf-8"))
+        except ValueError as exc:
+            raise ValueError(f"model_from (--model-from) {path}: not a sysid summary.json (no JSON: {exc})") from None
+        if not isinstance(s, dict) or not isinstance(s.get("model"), dict):
+            raise ValueError(f"model_from (--model-from) {path}: not a sysid summary.json (it has no \"model\" "
+                             f"entry; `nxt-hil lab sysid` writes one)")
+        return s["model"], float(s.get("friction_pwm_percent", 0.0)), str(path)
     sopts = dict(o["sysid_options"] or {})
     sopts.setdefault("link", o["link"])
     sopts.setdefault("seed", o["seed"])

@@ -37,6 +37,8 @@ from hil.balance import NxtwayController, design_nxtway_lqr
 from hil.brick import Brick, connect
 from hil.datalog import Recorder
 from hil.labs.common import FixedRate, is_emu, print_table, write_csv, write_summary
+from hil.labs.flags import non_negative, positive
+from hil.transports import link_info
 from nxt_proto.constants import ModuleId, OutputMode, RegulationMode, RunState, SensorMode, SensorType
 from nxt_proto.iomap import OUTPUT_RECORD, OUTPUT_RECORD_SIZE, field_offset
 
@@ -130,7 +132,7 @@ def _schedule_push(brick: Brick, at_brick_s: float, rate_deg_per_s: float) -> bo
 
 # -- on the brick ---------------------------------------------------------------------------------------------
 def run_on_brick(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
-    period_ms = int(o["period_ms"] or 4)
+    period_ms = 4 if o["period_ms"] is None else int(o["period_ms"])
     cfg = f"period_ms={period_ms}\ncalib_ms={int(o['calib_s'] * 1000)}\nscaled={int(bool(o['scaled']))}\n"
     brick.upload(cfg.encode("ascii"), "nxtway.cfg", overwrite=True)
     vb = _virtual(brick)
@@ -190,7 +192,7 @@ def _drive(brick: Brick, port: int, pwm: int) -> None:
 
 def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
     """The controller on the PC: every period gyro + counters in, two no-reply SetOutputStates out."""
-    period_s = float(o["period_ms"] or 10) / 1000.0
+    period_s = (10.0 if o["period_ms"] is None else float(o["period_ms"])) / 1000.0
     vbat = brick.get_battery_level_mv()
     gains = design_nxtway_lqr(None, vbat)
     c = NxtwayController.for_period(gains, period_s, scaled=bool(o["scaled"]), vbat_mv=vbat)
@@ -244,7 +246,9 @@ def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
     for port in (LEFT, RIGHT):
         _drive(brick, port, 0)
     iterations = max(1, len(io_ms))
-    return {"record": rec.arrays(), "period_ms": period_s * 1000.0, "pushed": pushed,
+    link, link_kind = link_info(brick.transport)
+    return {"record": rec.arrays(), "period_ms": period_s * 1000.0, "pushed": pushed, "link": link,
+            "link_kind": link_kind,
             "gyro_offset_counts": float(np.mean(samples)) if samples else math.nan, "fallen": fallen,
             "round_trips_per_period": rts / iterations, "telegrams_per_period": rts / iterations + 2,
             "io_ms_per_period": float(np.mean(io_ms)) if io_ms else math.nan, "overruns": loop.overruns,
@@ -263,7 +267,7 @@ def simulate(o: dict[str, Any]) -> dict[str, Any]:
                            drift_counts_per_s=float(o["gyro_drift_counts_per_s"]),
                            noise_std_counts=float(o["gyro_noise_std_counts"]))
     world = World(Battery(BatteryParams()), [plant, gyro])
-    period_ms = int(o["period_ms"] or 4)
+    period_ms = 4 if o["period_ms"] is None else int(o["period_ms"])
     delay_ms = int(round(float(o["delay_ms"])))
     vbat = world.battery.reported_mv()
     c = NxtwayController.for_period(design_nxtway_lqr(None, vbat), period_ms / 1000.0, scaled=bool(o["scaled"]),
@@ -376,29 +380,54 @@ def sweep(brick_url: str, o: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def check_options(brick_url: str, o: dict[str, Any]) -> None:
+    """Refuse what would otherwise be silently replaced or ignored (ValueError naming the option)."""
+    if o["mode"] not in ("on-brick", "hil", "sim"):
+        raise ValueError(f"nxtway: mode={o['mode']!r}; on-brick, hil or sim")
+    if o["period_ms"] is not None and not float(o["period_ms"]) > 0:
+        raise ValueError(f"nxtway: period_ms (--period-ms) must be > 0 ms, got {o['period_ms']!r}")
+    if o["mode"] in ("on-brick", "sim") and o["period_ms"] is not None and (
+            float(o["period_ms"]) < 1 or float(o["period_ms"]) != int(o["period_ms"])):
+        raise ValueError(f"nxtway: period_ms (--period-ms) must be a whole number of ms ≥ 1 in mode {o['mode']} "
+                         f"(the brick's 1 ms tick), got {o['period_ms']!r}")
+    if not float(o["duration_s"]) > 0:
+        raise ValueError(f"nxtway: duration_s (--duration) must be > 0 s, got {o['duration_s']!r}")
+    if o["sweep"] and not is_emu(brick_url):
+        raise ValueError(f"nxtway: sweep (--sweep) sets the emulated link per run (emu:// only), not {brick_url}")
+    if o["link"] is not None:
+        if o["mode"] != "hil":
+            raise ValueError(f"nxtway: link (--link {o['link']}) is the PC–brick link of --mode hil; in mode "
+                             f"{o['mode']} no link is in the loop")
+        if not is_emu(brick_url):
+            raise ValueError(f"nxtway: link (--link {o['link']}) chooses the emulated link's latency model (emu:// "
+                             f"only); over {brick_url} the link is what the URL connects to")
+
+
 def run(brick_url: str = "emu://", out_dir: Path | str = "out/nxtway", **options: Any) -> dict[str, Any]:
     """Run the lab; writes ``summary.json``, ``nxtway.csv`` and ``nxtway.png`` to ``out_dir``."""
     short = bool(options.pop("short", False))
     o = {**DEFAULTS, **({"duration_s": 10.0} if short else {}), **{k: v for k, v in options.items() if v is not None}}
-    if o["mode"] not in ("on-brick", "hil", "sim"):
-        raise ValueError(f"nxtway: mode={o['mode']!r}; on-brick, hil or sim")
+    check_options(brick_url, o)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     gains = design_nxtway_lqr()
     wall0 = time.perf_counter()
     res = _one(brick_url, o)
     rec = res.pop("record")
+    # hil: the link the transport reports (emu://'s latency model, or a real link's framing), not the option,
+    # which is None when the URL chose it
+    link = res.pop("link", None) if o["mode"] == "hil" else ("none" if o["mode"] == "sim" else "on-brick")
     files: list[str] = []
     write_csv(out / "nxtway.csv", rec)
     if o["plots"] and len(rec["t_s"]):
         files.append(plot_run(out / "nxtway.png", rec, f"NXTway-GS {o['mode']}"
-                              + (f" over {o['link'] or 'emu'}" if o["mode"] == "hil" else "")
+                              + (f" over {link}" if o["mode"] == "hil" else "")
                               + f", period {res['period_ms']:g} ms").name)
     summary: dict[str, Any] = {
         "lab": NAME,
         "brick": brick_url,
         "mode": o["mode"],
-        "link": o["link"] if o["mode"] == "hil" else ("none" if o["mode"] == "sim" else "on-brick"),
+        "link": link,
         "period_ms": res["period_ms"],
         "gains": gains.as_dict(),
         "gains_used": "scaled" if o["scaled"] else "lqr",
@@ -491,14 +520,16 @@ def main(argv: list[str] | None = None) -> int:
 def add_arguments(p) -> None:
     """The lab's own flags (for ``nxt-hil lab nxtway``)."""
     p.add_argument("--mode", choices=("on-brick", "hil", "sim"), default=None)
-    p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None)
-    p.add_argument("--period-ms", type=float, default=None)
-    p.add_argument("--duration", type=float, default=None, metavar="S")
+    p.add_argument("--link", choices=("none", "usb", "bluetooth"), default=None,
+                   help="--mode hil on emu://: the link's latency model (default: the URL's)")
+    p.add_argument("--period-ms", type=positive("--period-ms", "ms"), default=None,
+                   help="controller period (default 4 on the brick, 10 from the PC)")
+    p.add_argument("--duration", type=positive("--duration", "s"), default=None, metavar="S")
     p.add_argument("--push", action=argparse_bool(), default=None, help="--push / --no-push")
     p.add_argument("--push-rate", type=float, default=None, metavar="DEG_PER_S")
     p.add_argument("--sweep", action="store_true", default=None)
     p.add_argument("--pure-lqr", action="store_true", default=None, help="θ̇ gain without the 0.85")
-    p.add_argument("--delay-ms", type=float, default=None, help="sim mode: pure delay")
+    p.add_argument("--delay-ms", type=non_negative("--delay-ms", "ms"), default=None, help="sim mode: pure delay")
     p.add_argument("--seed", type=int, default=None)
 
 

@@ -101,6 +101,9 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/pid-observe", **op
     recorder = Recorder()
     with open_brick(brick_url, link=o["link"], seed=o["seed"], events=events) as brick:
         emulated = getattr(brick.transport, "brick", None) is not None
+        if not emulated:
+            # Nothing here can brake the hub of a real (or served) brick: the student does, by hand.
+            print(hand_friction_notice(brick_url, port, f0, f1, duration), flush=True)
         brick.reset_motor_position(port, False)
         brick.update_reset_count(port)
         loop = FixedRate(brick, float(o["sample_s"]))
@@ -137,6 +140,8 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/pid-observe", **op
         "emulated": is_emu(brick_url) or emulated,
         "options": {k: o[k] for k in DEFAULTS},
         "friction_window_s": [w0, w1],
+        "friction": (f"emulated: {float(o['friction_nm']):g} N·m on the hub" if o["friction_nm"] else "none")
+        if emulated else "by hand: the student's, during the stated window (neither applied nor measured here)",
         **metrics,
         "samples": len(t_s),
         "overruns": overruns,
@@ -145,7 +150,8 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/pid-observe", **op
     if plant is not None:
         summary["plant"] = plant
     write_summary(out, summary)
-    print_table(TITLE, [
+    rows: list[tuple] = [] if emulated else [("friction", "by hand (the student's)", "")]
+    print_table(TITLE, rows + [
         ("mean speed before friction", metrics["mean_speed_deg_per_s"], "°/s"),
         ("mean PWM before friction", metrics["mean_pwm_percent"], "%"),
         ("speed dip", metrics["dip_deg_per_s"], "°/s"),
@@ -155,3 +161,11 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/pid-observe", **op
         ("settling after release", metrics["settling_after_release_s"], "s"),
     ])
     return summary
+
+
+def hand_friction_notice(brick_url: str, port: int, start_s: float, end_s: float, duration_s: float) -> str:
+    """The instruction printed before the run on a brick the lab cannot brake itself."""
+    return (f"pid-observe on {brick_url}: not an emulated brick, so the friction is yours to apply. The motor on "
+            f"port {'ABC'[port]} starts now and runs {duration_s:g} s: hold its hub firmly (a finger on the hub) "
+            f"from {start_s:g} s to {end_s:g} s after the start, then let go. The dip and recovery below are only "
+            f"as meaningful as that hand.")

@@ -39,8 +39,9 @@ def test_sysid_finds_the_linearised_plant(sysid_run: tuple[Path, dict]) -> None:
     assert 2.0 < s["friction_pwm_percent"] < 7.0
 
 
-def test_pid_observe_shows_the_regulator(tmp_path: Path) -> None:
+def test_pid_observe_shows_the_regulator(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     s = pid_observe.run("emu://", tmp_path, duration_s=7.0)
+    assert s["friction"] == "emulated: 0.1 N·m on the hub" and "yours to apply" not in capsys.readouterr().out
     _files_exist(tmp_path, s)
     # Power 50 regulates to 50 counts per 100 ms regulation period ≈ 495 °/s.
     assert s["mean_speed_deg_per_s"] == pytest.approx(495, rel=0.05)
@@ -96,3 +97,23 @@ def test_sysid_over_bluetooth_latency_slows_the_loop(tmp_path: Path) -> None:
     # The gain survives a 110 ms sample time; the dynamics do not (the latency shows up as a slow complex pair).
     assert s["dc_gain"] == pytest.approx(lin["gain_deg_per_s_per_pwm"], rel=0.15)
     assert s["tau_s"] > 1.5 * lin["tau_s"]
+
+
+def test_pid_observe_on_a_served_brick_tells_the_student_to_apply_the_friction(tmp_path: Path,
+                                                                             capsys: pytest.CaptureFixture) -> None:
+    from emulator.serve import ServedProcess
+
+    with ServedProcess("--tcp", "127.0.0.1:0") as served:
+        url = served.url("tcp")
+        s = pid_observe.run(url, tmp_path, duration_s=0.5, sample_s=0.1)
+    printed = capsys.readouterr().out
+    notice = printed.index(f"pid-observe on {url}: not an emulated brick, so the friction is yours to apply.")
+    assert "hold its hub firmly (a finger on the hub) from 3 s to 5 s after the start" in printed
+    assert "motor on port B starts now and runs 0.5 s" in printed
+    assert notice < printed.index(pid_observe.TITLE)  # before the run, not after it
+    assert s["friction"].startswith("by hand: the student's") and s["emulated"] is False
+    assert s["friction_window_s"] == [3.0, 5.0] and "plant" not in s
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["friction"] == s["friction"]
+    table = printed[printed.index(pid_observe.TITLE):]
+    assert "friction" in table and "by hand (the student's)" in table

@@ -78,3 +78,32 @@ def test_pc_balances_over_usb_but_not_over_bluetooth(tmp_path):
                     push=False, plots=False)
     assert not bt["balanced"] and bt["fallen"]
     assert bt["io_ms_per_period"] > 150.0  # 2 round trips × ~60 ms + 2 sends × ~30 ms
+
+
+@pytest.mark.parametrize("url, want", [("emu://?link=bluetooth", "bluetooth"), ("emu://", "none"),
+                                       ("emu://?link=usb", "usb")])
+def test_hil_summary_records_the_link_the_transport_used(tmp_path, url, want):
+    s = nxtway.run(url, tmp_path, mode="hil", period_ms=10, duration_s=0.5, push=False, plots=False)
+    assert s["link"] == want and s["link_kind"] == "link model"
+    on_disk = __import__("json").loads((tmp_path / "summary.json").read_text())
+    assert on_disk["link"] == want
+
+
+@pytest.mark.parametrize("opts, needle", [
+    ({"mode": "on-brick", "link": "usb"}, "--link usb) is the PC–brick link of --mode hil; in mode on-brick"),
+    ({"mode": "sim", "link": "bluetooth"}, "in mode sim no link is in the loop"),
+    ({"mode": "hil", "period_ms": 0}, "period_ms (--period-ms) must be > 0 ms, got 0"),
+    ({"mode": "on-brick", "period_ms": 0}, "must be > 0 ms"),
+    ({"mode": "on-brick", "period_ms": 2.5}, "whole number of ms ≥ 1 in mode on-brick"),
+    ({"mode": "hil", "duration_s": -1}, "duration_s (--duration) must be > 0 s"),
+])
+def test_options_that_would_be_ignored_or_replaced_are_refused(tmp_path, opts, needle):
+    with pytest.raises(ValueError) as err:
+        nxtway.run("emu://", tmp_path, plots=False, **opts)
+    assert needle in str(err.value)
+    assert not (tmp_path / "summary.json").exists()
+
+
+def test_link_on_a_real_brick_is_refused_before_connecting(tmp_path):
+    with pytest.raises(ValueError, match=r"emu:// only\); over tcp://127.0.0.1:9 the link is what the URL"):
+        nxtway.run("tcp://127.0.0.1:9", tmp_path, mode="hil", link="usb")
