@@ -59,7 +59,11 @@ class _Spares:
 _spares = _Spares()
 
 
-def pytest_sessionfinish(session, exitstatus) -> None:
+@pytest.fixture(scope="module", autouse=True)
+def _close_spares_after_the_module():
+    """The spare processes go when this directory's tests are done, not at the end of the session: idle served
+    bricks still tick 1000 times a second and would load the host under later tests."""
+    yield
     _spares.close()
 
 
