@@ -6,11 +6,13 @@ read one reply, drain, close — and :class:`Transport` does the rest (pyserial 
 
 - one request in flight: a :class:`threading.Lock` serialises callers;
 - the reply's type byte and opcode are checked against the request; replies to other opcodes are dropped;
+- fields a reply echoes from its request (port, handle, module id, local inbox, buffer — found by name in the
+  command table) must match, so a late reply to an earlier GetOutputState of port A is not taken for port B's;
 - on a timeout :class:`~hil.errors.LinkTimeout` is raised and the link is marked *dirty*: before the next request
-  the transport drains its input and sends a *barrier* request with a different opcode (KeepAlive, or
-  GetFirmwareVersion when the request is itself a KeepAlive); the brick answers in order, so everything received
-  before the barrier's reply is a late answer to an earlier request and is discarded.  The next request therefore
-  never gets the reply meant for the one that timed out, even when that reply arrives late.
+  the transport drains its input and sends a *barrier*: a ReadIOMap of the Output module whose byte count is a
+  fresh token (1–32, rotating), so its reply is recognisable even when earlier barriers timed out too.  The brick
+  answers in order, so everything received before the barrier's reply is a late answer to an earlier request and
+  is discarded.  The next request therefore never gets the reply meant for one that timed out.
 """
 
 from __future__ import annotations
@@ -22,9 +24,9 @@ from typing import Protocol
 
 import construct as cs
 
-from nxt_proto.codec import decode_request, error_reply
+from nxt_proto.codec import REPLIES, REQUESTS, ReadIOMap, decode_request, error_reply
 from nxt_proto.commands import COMMANDS, Command
-from nxt_proto.constants import NO_REPLY_BIT, TelegramType
+from nxt_proto.constants import NO_REPLY_BIT, ModuleId, TelegramType
 from nxt_proto.framing import bt_frame
 from nxt_proto.status import ProtocolError
 
@@ -32,7 +34,7 @@ from ..errors import LinkClosed, LinkError, LinkTimeout, describe_request
 
 __all__ = [
     "Clock", "WallClock", "WALL_CLOCK", "Transport", "FramedStreamTransport", "ReplyScanner",
-    "reply_length_bounds", "USB_LIMITS", "BLUETOOTH_LIMITS",
+    "reply_length_bounds", "echoes_match", "USB_LIMITS", "BLUETOOTH_LIMITS",
 ]
 
 #: Data bytes per Read / Write: USB replies and requests are one 64-byte packet (reference §3: Read ≤ 58 data
@@ -42,9 +44,42 @@ __all__ = [
 USB_LIMITS = (58, 61)
 BLUETOOTH_LIMITS = (118, 118)
 
-_KEEP_ALIVE = bytes((TelegramType.DIRECT, 0x0D))
-_GET_FIRMWARE_VERSION = bytes((TelegramType.SYSTEM, 0x88))
 _MAX_REPLY = 0xFFFF
+_BARRIER_TOKENS = 32  #: ReadIOMap counts used as barrier tokens (an Output IO-map record is 32 bytes)
+_ECHOED = ("port", "handle", "module_id", "local_inbox", "buffer")
+
+
+def _echo_checks(cmd: Command) -> tuple[tuple[int, int, int], ...]:
+    """(request offset, reply offset, width) of fields the reply echoes, from the table's fixed layouts."""
+    req_l, rep_l = REQUESTS[cmd]._layout, REPLIES[cmd]._layout
+
+    def offsets(layout) -> dict[str, tuple[int, int]]:
+        out, off = {}, layout.header
+        for spec in layout.fields:
+            try:
+                size = spec.con.sizeof()
+            except cs.SizeofError:
+                break
+            out[spec.name] = (off, size)
+            off += size
+        return out
+
+    req, rep = offsets(req_l), offsets(rep_l)
+    return tuple((req[n][0], rep[n][0], req[n][1]) for n in _ECHOED if n in req and n in rep and req[n][1] == rep[n][1])
+
+
+_ECHO = {cmd: _echo_checks(cmd) for cmd in COMMANDS.values()}
+
+
+def echoes_match(telegram: bytes, reply: bytes) -> bool:
+    """True unless a success reply carries an echoed field (port, handle, …) that differs from the request's."""
+    cmd = COMMANDS.get((bool(telegram[0] & 0x01), telegram[1]))
+    if cmd is None or len(reply) < 3 or reply[2] != 0:
+        return True
+    for rq, rp, width in _ECHO[cmd]:
+        if len(telegram) >= rq + width and len(reply) >= rp + width and telegram[rq:rq + width] != reply[rp:rp + width]:
+            return False
+    return True
 
 
 class Clock(Protocol):
@@ -102,6 +137,11 @@ def reply_length_bounds(telegram: bytes) -> tuple[int, int]:
     return fixed, fixed + count if isinstance(count, int) else _MAX_REPLY
 
 
+def _same_count(barrier: bytes, reply: bytes) -> bool:
+    """The barrier's reply: module id and count echo the token (an error reply cannot be told apart: accept it)."""
+    return reply[2] != 0 or (reply[3:7] == barrier[2:6] and reply[7:9] == barrier[8:10])
+
+
 def _check_telegram(telegram: bytes, reply: bool) -> bytes:
     telegram = bytes(telegram)
     if len(telegram) < 2:
@@ -130,6 +170,7 @@ class Transport:
         self._lock = threading.Lock()
         self._closed = False
         self._dirty = False
+        self._barrier_token = 0
         #: replies and bytes discarded while resynchronising (for diagnostics)
         self.dropped_replies = 0
         self.timeouts = 0
@@ -176,21 +217,27 @@ class Transport:
         return f"<{type(self).__name__} {self.url} link={self.link} {state}>"
 
     # -- the request discipline ---------------------------------------------------------------------------------
-    def _exchange(self, telegram: bytes, timeout_s: float) -> bytes:
+    def _exchange(self, telegram: bytes, timeout_s: float, accept=echoes_match) -> bytes:
         self._guard(self._write, telegram)
         start = time.monotonic()
-        reply = self._guard(self._read_reply, telegram[1], reply_length_bounds(telegram), start + timeout_s)
-        if reply is None:
-            self._dirty = True
-            self.timeouts += 1
-            raise LinkTimeout(telegram, self.url, timeout_s, time.monotonic() - start)
-        return reply
+        deadline = start + timeout_s
+        bounds = reply_length_bounds(telegram)
+        while True:
+            reply = self._guard(self._read_reply, telegram[1], bounds, deadline)
+            if reply is None:
+                self._dirty = True
+                self.timeouts += 1
+                raise LinkTimeout(telegram, self.url, timeout_s, time.monotonic() - start)
+            if accept(telegram, reply):
+                return reply
+            self.dropped_replies += 1  # a late reply to an earlier request with the same opcode
 
     def _resync(self, telegram: bytes, timeout_s: float) -> None:
         self._guard(self._drain)
-        barrier = _GET_FIRMWARE_VERSION if telegram[1] == _KEEP_ALIVE[1] and not telegram[0] & 1 else _KEEP_ALIVE
+        self._barrier_token = self._barrier_token % _BARRIER_TOKENS + 1
+        barrier = ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=self._barrier_token).encode()
         try:
-            self._exchange(barrier, timeout_s)
+            self._exchange(barrier, timeout_s, accept=_same_count)
         except LinkTimeout:
             raise LinkTimeout(telegram, self.url, timeout_s) from None
         self._dirty = False

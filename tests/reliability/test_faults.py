@@ -168,10 +168,6 @@ def test_corrupted_bytes_on_tcp_raise_only_link_or_status_errors(served) -> None
         t.close()
 
 
-@pytest.mark.xfail(strict=False, reason="(timing-dependent, so not strict) hil/transports/base.py Transport._resync "
-                   "always uses KeepAlive as the barrier: "
-                   "when the timeout is shorter than the round trip, the late reply of an earlier timed-out barrier "
-                   "satisfies the next one, and a late reply is then returned to a later request of the same opcode")
 def test_timeouts_shorter_than_the_link_never_pair_wrong_replies(brick) -> None:
     import io
 
