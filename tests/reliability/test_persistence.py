@@ -31,10 +31,14 @@ class Served:
             [sys.executable, "-m", "emulator.serve", "--flash", str(flash), "--tcp", "127.0.0.1:0", "--link",
              "none", "--ready-file", str(ready)], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         deadline = time.monotonic() + 20
-        while not ready.exists():
-            assert self.proc.poll() is None, self.proc.stderr.read().decode()
-            assert time.monotonic() < deadline, "emulator did not start in 20 s"
-            time.sleep(0.01)
+        try:
+            while not ready.exists():
+                assert self.proc.poll() is None, self.proc.stderr.read().decode()
+                assert time.monotonic() < deadline, "emulator did not start in 20 s"
+                time.sleep(0.01)  # bounded poll for the ready file
+        except BaseException:
+            self.kill()  # never leave an emulator process behind
+            raise
         self.url = "tcp://" + json.loads(ready.read_text())["tcp"]
 
     def kill(self) -> None:
