@@ -15,11 +15,14 @@ Brake vs coast (averaged over a PWM period):
 
 * ``brake=True``: the bridge shorts the winding in the off-phase, so the winding always sees the average
   voltage d·V and ``i = (d·Vmax − Kb·ω)/Rm``; at pwm 0 this is the electrical brake −Kt·Kb/Rm·ω.
-* ``brake=False`` (coast/float): the winding is open in the off-phase and current flows only during the
-  on-fraction d: ``i = d·(Vmax − Kb·ω)/Rm`` — same drive torque, electrical damping scaled by d. At pwm 0 no
-  current flows and the shaft free-wheels against friction only. (The flyback diodes conducting when the
-  back-EMF exceeds the battery voltage — the shaft driven from outside faster than no-load speed — is
-  ignored.)
+* ``brake=False`` (coast/float): the off-phase leaves the winding to the flyback diodes, which let the current
+  keep flowing in the drive direction but never reverse it: while the winding conducts it sees the same average
+  voltage as in brake mode, ``i = (d·Vmax − Kb·ω)/Rm``, but once the back-EMF exceeds d·Vmax the current stops
+  and the shaft free-wheels against friction (no electrical braking). So float mode drives like brake mode and
+  differs when slowing down: a coasting rotor decelerates by friction only. This matches what NXT users
+  measure (float runs at about brake-mode speed, slightly slower, never faster — e.g. the ROBOTC forum's
+  "float mode" motor tests); the zero-inductance "current only in the on-fraction" model would make float run
+  far faster than brake at low PWM, which no brick does. At pwm 0 no current flows.
 
 Backlash sits between the encoder and the load: on the NXT the encoder disc is on the motor side before the
 last gear stages, so ``encoder_counts`` is exact (quantised) motor rotation while ``load_angle_deg`` lags
@@ -338,11 +341,16 @@ class MotorPlant:
             vm = 0.0
         v_on = vm if pwm >= 0 else -vm  # bridge voltage in the on-phase
         v_avg = duty * v_on
-        if self._brake:
-            b = self._be + self._fm
-        else:
-            b = duty * self._be + self._fm
+        b = self._be + self._fm
         tau0 = self._kv * v_avg + self._plant_torque
+        conducting = True
+        if not self._brake:
+            # float: the diodes carry current in the drive direction only (module docstring)
+            drive = v_avg - self._kb * self._omega
+            if duty == 0.0 or (drive <= 0.0 if pwm > 0 else drive >= 0.0):
+                conducting = False
+                b = self._fm
+                tau0 = self._plant_torque
 
         # Which load torques reach the motor through the play (massless load, see module docstring).
         theta = self._theta
@@ -431,9 +439,11 @@ class MotorPlant:
                 self._current = i
                 self._supply = duty * (i if pwm > 0 else -i)
             else:
-                i = duty * (v_on - emf) / self._rm
+                i = (v_avg - emf) / self._rm
+                if not conducting or (i < 0.0 if pwm > 0 else i > 0.0):
+                    i = 0.0
                 self._current = i
-                self._supply = i if pwm > 0 else -i
+                self._supply = duty * (i if pwm > 0 else -i)
         if self._noise > 0.0:
             self._current += self._noise * float(self._rng.standard_normal())
 

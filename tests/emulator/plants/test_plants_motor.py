@@ -219,3 +219,34 @@ def test_current_follows_ohms_law():
     expected = (v - p.kb_v_s_per_rad * m.speed_rad_per_s) / p.rm_ohm
     assert m.current_a == pytest.approx(expected)
     assert m.supply_current_a == pytest.approx(0.6 * expected)
+
+
+@pytest.mark.parametrize("pwm", [30, 50, 75])
+def test_float_mode_drives_like_brake_mode_never_faster(pwm):
+    """Float (coast) PWM runs a free motor at about brake-mode speed, never faster (NXT users' measurements)."""
+    speeds = {}
+    for brake in (True, False):
+        m = MotorPlant(MotorParams())
+        m.drive(pwm, brake=brake)
+        speeds[brake] = run(m, 1.5)[-1]
+    assert speeds[False] <= speeds[True] * 1.001
+    assert speeds[False] == pytest.approx(speeds[True], rel=0.02)
+
+
+def test_float_mode_cannot_brake_a_rotor_running_faster_than_its_pwm():
+    """Lowering a float-mode PWM leaves the rotor to friction (the diodes block reverse current)."""
+    def decay(brake: bool) -> float:
+        m = MotorPlant(MotorParams())
+        m.drive(100, brake=True)
+        run(m, 1.0)
+        m.drive(20, brake=brake)
+        return run(m, 0.1)[-1]
+
+    fast_float, fast_brake = decay(False), decay(True)
+    assert fast_float > fast_brake + 200  # °/s: brake mode pulls the rotor down to its PWM at once
+    m = MotorPlant(MotorParams())
+    m.drive(100, brake=True)
+    run(m, 1.0)
+    m.drive(20, brake=False)
+    run(m, 0.05)
+    assert m.current_a == 0.0  # no current while the back-EMF exceeds the applied voltage
