@@ -110,10 +110,18 @@ class _AsyncBrickBase:
         await asyncio.shield(self._runner(self._sync.close))
 
     async def __aenter__(self) -> AsyncBrick:
+        from .brick import _SIGTERM_GUARD
+
+        _SIGTERM_GUARD.enter()  # SIGTERM unwinds the block, as for the sync Brick
         return self  # type: ignore[return-value]
 
     async def __aexit__(self, *exc: object) -> None:
-        await self.close()
+        from .brick import _SIGTERM_GUARD
+
+        try:
+            await self.close()
+        finally:
+            _SIGTERM_GUARD.exit()
 
     def __repr__(self) -> str:
         return f"<AsyncBrick {self._sync.url}>"
@@ -141,10 +149,10 @@ class _Connecting:
 
     async def __aenter__(self) -> Any:
         self._brick = await self._open()
-        return self._brick
+        return await self._brick.__aenter__()
 
     async def __aexit__(self, *exc: object) -> None:
-        await self._brick.close()
+        await self._brick.__aexit__(*exc)
 
 
 def aconnect(url: str = "emu://", **kw: Any) -> Any:

@@ -151,3 +151,36 @@ def test_sigterm_stops_the_motors_over_the_wire(variant):
         # the program's handler exits at once, without unwinding the block: nothing stops the motor (the control case,
         # showing that the stop above is the session's and not the server's doing on disconnect)
         assert code == 99 and state.power == 60 and state.run_state == RunState.RUNNING
+
+
+_ASYNC_PATTERN = textwrap.dedent('''
+    import asyncio, sys, hil
+    async def main():
+        async with hil.aconnect(sys.argv[1]) as brick:
+            await brick.set_output_state("A", 60, 1, 0, 0, 0x20, 0)
+            await brick.sleep(0.2)
+            print("ready", (await brick.get_output_state("A")).power, flush=True)
+            while True:
+                await asyncio.sleep(0.05)
+    asyncio.run(main())
+''')
+
+
+def test_sigterm_stops_the_motors_of_an_async_session_too():
+    from emulator.serve import ServedProcess
+
+    with ServedProcess("--tcp", "127.0.0.1:0", "--seed", "1") as served:
+        child = subprocess.Popen([sys.executable, "-c", _ASYNC_PATTERN, served.url("tcp")], stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True)
+        try:
+            line = child.stdout.readline()
+            assert line.strip() == "ready 60", line + child.stderr.read()
+            child.send_signal(signal.SIGTERM)
+            code = child.wait(timeout=20)
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+        state = _motor_a_after_disconnect(served)
+    assert code == 143
+    assert (state.power, state.mode, state.run_state) == (0, 0, RunState.IDLE)
