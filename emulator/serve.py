@@ -17,7 +17,9 @@ I²C status 30 times without waiting), so each endpoint defaults to the link mod
 
 One thread runs a :mod:`selectors` loop over every endpoint.  The brick runs on its real-time clock; each request is
 handed to ``brick.handle`` after the link model's to-brick delay and its reply written after the to-host delay,
-scheduled on a timer heap so that a slow link never blocks the other endpoints.
+scheduled on a timer heap so that a slow link never blocks the other endpoints.  A client's requests, replies and
+(nxt-server) link-type answers leave in the order they arrived; what is due at once (latency ``none``, nothing
+pending) is handled and written in the same pass of the loop, without the heap.
 
 Like the real brick, an endpoint serves one client at a time: a second TCP client is refused — it receives one
 line of text starting ``nxt-hil:`` saying the endpoint is busy, then the connection is closed (our transports quote
@@ -43,6 +45,7 @@ import sys
 import threading
 import time
 import tty
+from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -58,7 +61,7 @@ from nxt_proto.framing import (
 )
 from nxt_proto.status import FramingError
 
-from .linkmodel import LinkModel, get_link_model
+from .linkmodel import NONE, LinkModel, get_link_model
 
 __all__ = ["Server", "ServedProcess", "main", "parse_address", "parse_link", "resolve_links", "LOOPBACK",
            "ENDPOINTS", "DEFAULT_LINKS"]
@@ -188,6 +191,9 @@ class _Client:
         self.peer = peer
         self.alive = True
         self.out = bytearray()
+        self.writing = False  # EVENT_WRITE is registered (output is waiting for the peer to read)
+        # one slot per answer still owed, in the order the requests arrived: [payload or None until it is due]
+        self.slots: deque[list] = deque()
         self.last_due = 0.0  # keeps this client's requests and replies in order under the latency model
         self.decoder = BluetoothDecoder(MAX_BT_REQUEST, requests=True) if endpoint.framing == "bt" else None
         self.splitter = NxtServerSplitter() if endpoint.framing == "nxt" else None
@@ -203,12 +209,19 @@ class _Client:
         return os.write(self.fd, data)
 
 
+def _no_delay(n_bytes: int) -> float:
+    return 0.0
+
+
 class _Endpoint:
     def __init__(self, name: str, framing: str, link: str, model: LinkModel):
         self.name = name
         self.framing = framing  # "bt" or "nxt"
         self.link = link  # what brick.handle is told
         self.model = model  # the latency applied to this endpoint's requests and replies
+        # the model's delays, or a constant 0 for "none" (no call per telegram on the fast path)
+        self.to_brick_ms = _no_delay if model is NONE else model.to_brick_ms
+        self.to_host_ms = _no_delay if model is NONE else model.to_host_ms
         self.client: _Client | None = None
         self.address = ""
 
@@ -518,7 +531,9 @@ class Server:
     def _nxt_server(self, client: _Client, data: bytes) -> None:
         for event in client.splitter.feed(data):
             if isinstance(event, LinkTypeQuery):
-                self._send(client, client.endpoint.link.encode("ascii"), raw=True)
+                # nxt-server answers this itself (no brick, no link latency), but on the same stream as the
+                # replies: it must not overtake the reply to a request received before it
+                self._answer(client, client.endpoint.link.encode("ascii"), raw=True)
             elif isinstance(event, CloseRequest):
                 self._flush(client)
                 self._drop(client)
@@ -528,36 +543,70 @@ class Server:
             else:
                 self._request(client, event)
 
-    def _request(self, client: _Client, telegram: bytes) -> None:
-        model = client.endpoint.model
-        due = max(time.monotonic() + model.to_brick_ms(len(telegram)) / 1000.0, client.last_due)
+    def _due(self, client: _Client, delay_ms: float) -> tuple[float, bool]:
+        """(when, now?): ``delay_ms`` from now but never before anything scheduled earlier for ``client``; ``now``
+        when it is due already and no timer is (the client has nothing pending then either: its timers are never
+        later than ``last_due``), so the caller runs it at once instead of a trip through the heap and another
+        select pass."""
+        now = time.monotonic()
+        due = now + delay_ms / 1000.0 if delay_ms else now
+        if due < client.last_due:
+            due = client.last_due
         client.last_due = due
-        self._schedule(due, lambda: self._handle(client, telegram))
+        timers = self._timers
+        return due, due <= now and (not timers or timers[0][0] > due)
 
-    def _handle(self, client: _Client, telegram: bytes) -> None:
-        self._record("in", client.endpoint.name, telegram)
+    def _request(self, client: _Client, telegram: bytes) -> None:
+        slot: list = [None]
+        client.slots.append(slot)
+        due, now = self._due(client, client.endpoint.to_brick_ms(len(telegram)))
+        if now:
+            self._handle(client, telegram, slot)
+        else:
+            self._schedule(due, lambda: self._handle(client, telegram, slot))
+
+    def _handle(self, client: _Client, telegram: bytes, slot: list) -> None:
+        if self._trace is not None:
+            self._record("in", client.endpoint.name, telegram)
         reply = self.brick.handle(telegram, client.endpoint.link)
         if not reply or not client.alive:
+            self._fill(client, slot, b"")  # nothing to send: later answers may go
             return
         reply = bytes(reply)
-        due = max(time.monotonic() + client.endpoint.model.to_host_ms(len(reply)) / 1000.0, client.last_due)
-        client.last_due = due
-        self._schedule(due, lambda: self._send(client, reply))
+        due, now = self._due(client, client.endpoint.to_host_ms(len(reply)))
+        if now:
+            self._fill(client, slot, reply, framed=False)
+        else:
+            self._schedule(due, lambda: self._fill(client, slot, reply, framed=False))
 
-    def _send(self, client: _Client, payload: bytes, raw: bool = False) -> None:
+    def _answer(self, client: _Client, payload: bytes, raw: bool = False) -> None:
+        """An answer of the server itself (nxt-server's link type): due now, but behind every reply still owed."""
+        slot: list = [None]
+        client.slots.append(slot)
+        self._fill(client, slot, payload, framed=raw)
+
+    def _fill(self, client: _Client, slot: list, payload: bytes, framed: bool = True) -> None:
+        """``slot``'s answer is due; write every answer at the head of the client's queue that is ready."""
         if not client.alive:
             return
-        if not raw:
-            self._record("out", client.endpoint.name, payload)
+        if not framed:
+            if self._trace is not None:
+                self._record("out", client.endpoint.name, payload)
             if client.decoder is not None:
                 payload = bt_frame(payload)
-        client.out += payload
-        self._flush(client)
+        slot[0] = payload
+        slots = client.slots
+        ready = False
+        while slots and slots[0][0] is not None:
+            client.out += slots.popleft()[0]
+            ready = True
+        if ready:
+            self._flush(client)
 
     def _flush(self, client: _Client) -> None:
         while client.out and client.alive:
             try:
-                n = client.write(bytes(client.out))
+                n = client.write(client.out)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError:
@@ -566,8 +615,11 @@ class Server:
             del client.out[:n]
         if not client.alive or self._sel is None:
             return
-        events = selectors.EVENT_READ | (selectors.EVENT_WRITE if client.out else 0)
-        self._sel.modify(client.sock if client.sock is not None else client.fd, events, ("client", client))
+        writing = bool(client.out)
+        if writing != client.writing:  # a selector syscall only when the write interest changes
+            client.writing = writing
+            events = selectors.EVENT_READ | (selectors.EVENT_WRITE if writing else 0)
+            self._sel.modify(client.sock if client.sock is not None else client.fd, events, ("client", client))
 
     # -- tracing and notes --------------------------------------------------------------------------------------
     def _now_ms(self) -> float:

@@ -19,6 +19,7 @@ from emulator.serve import DEFAULT_LINKS, ServedProcess, Server, main, parse_add
 from hil.errors import LinkClosed
 from hil.transports import open_transport
 from nxt_proto import codec
+from nxt_proto.commands import BY_NAME
 from nxt_proto.framing import bt_frame
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -273,3 +274,74 @@ def test_command_line_ready_file_and_trace(tmp_path):
         assert (endpoint, "out", "0288007c011d01") in seen
     assert ("tcp", "in", "8003b801" + "0a00") in seen  # the no-reply PlayTone, and no "out" for it
     assert all(isinstance(e["t_ms"], (int, float)) for e in lines)
+
+
+def _recv_exactly(sock: socket.socket, n: int, timeout_s: float = 5.0) -> bytes:
+    sock.settimeout(timeout_s)
+    out = b""
+    while len(out) < n:
+        chunk = sock.recv(n - len(out))
+        assert chunk, f"connection closed after {len(out)} of {n} bytes: {out.hex()}"
+        out += chunk
+    return out
+
+
+@pytest.mark.parametrize("model", ["usb", "bluetooth", "none"])
+def test_nxt_server_link_type_answer_never_overtakes_earlier_replies(brick, model):
+    """0x98 sent right behind a request is answered after that request's reply, whatever the link latency (it is
+    answered by the relay, not the brick, but on the same stream)."""
+    request = codec.GetOutputState(port=1).encode()
+    reply_len = len(codec.error_reply(BY_NAME["GetOutputState"], 0))
+    with Server(brick, nxt_server=("127.0.0.1", 0), link=model) as server:
+        link = "bluetooth" if model == "bluetooth" else "usb"
+        with socket.create_connection(server.address("nxt_server")) as sock:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            sock.sendall(request + b"\x98" + request + request + b"\x98")
+            data = _recv_exactly(sock, 3 * reply_len + 2 * len(link))
+    first, rest = data[:reply_len], data[reply_len:]
+    assert codec.decode_reply(first, "GetOutputState").port == 1, data.hex()
+    assert rest[:len(link)] == link.encode(), data.hex()
+    rest = rest[len(link):]
+    for i in range(2):
+        assert codec.decode_reply(rest[i * reply_len:(i + 1) * reply_len], "GetOutputState").port == 1, data.hex()
+    assert rest[2 * reply_len:] == link.encode(), data.hex()
+
+
+@pytest.mark.parametrize("endpoint", ["tcp", "pty"])
+def test_pipelined_requests_are_answered_in_order_without_latency(brick, endpoint):
+    """The no-latency fast path (handled and written in the same loop pass) keeps a burst's replies in order."""
+    kw = {"pty": True} if endpoint == "pty" else {"tcp": ("127.0.0.1", 0)}
+    requests = [codec.GetOutputState(port=p % 3).encode() for p in range(30)]
+    with Server(brick, link="none", **kw) as server:
+        url = f"{'serial' if endpoint == 'pty' else 'tcp'}://{server.endpoints[endpoint]}"
+        with open_transport(url) as t:
+            assert _fw(t) > 0  # the endpoint works
+        if endpoint == "tcp":
+            conn = socket.create_connection(server.address("tcp"))
+            send, recv = conn.sendall, (lambda n: _recv_exactly(conn, n))
+        else:
+            fd = os.open(server.endpoints["pty"], os.O_RDWR | os.O_NOCTTY)
+            import tty
+            tty.setraw(fd)
+
+            def send(data: bytes) -> None:
+                os.write(fd, data)
+
+            def recv(n: int) -> bytes:
+                out = b""
+                deadline = time.monotonic() + 5.0
+                while len(out) < n:
+                    assert time.monotonic() < deadline, f"got {len(out)} of {n} bytes"
+                    import select
+                    if select.select([fd], [], [], 0.1)[0]:
+                        out += os.read(fd, n - len(out))
+                return out
+        try:
+            send(b"".join(bt_frame(r) for r in requests))
+            frame_len = 2 + len(codec.error_reply(BY_NAME["GetOutputState"], 0))
+            data = recv(frame_len * len(requests))
+        finally:
+            conn.close() if endpoint == "tcp" else os.close(fd)
+    ports = [codec.decode_reply(data[i * frame_len + 2:(i + 1) * frame_len], "GetOutputState").port
+             for i in range(len(requests))]
+    assert ports == [p % 3 for p in range(30)]
