@@ -41,6 +41,9 @@ __all__ = ["VirtualBrick"]
 
 log = logging.getLogger("emulator.brick")
 
+#: While the brick is busy, ``run_for`` looks again whether it has become idle after this many ticks.
+_TICKS_BETWEEN_IDLE_CHECKS = 8
+
 Tracer = Callable[[str, bytes, int], None]
 
 
@@ -65,7 +68,8 @@ class VirtualBrick:
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.lock = threading.RLock()
-        self.now_ms = 0
+        self._now_ms = 0
+        self._advancing = False  # inside run_for/tick: reading now_ms must not try to catch up
         self.tracer: Tracer | None = None
         self.samba = False
         self.power_offs: list[int] = []
@@ -110,8 +114,14 @@ class VirtualBrick:
         self.stats["program_errors"] = 0
         self._step = self.world.step
         # the order of the firmware's 1 ms pass
-        self._ticks = [m.tick for m in (self.output, self.input, self.lowspeed, self.program, self.ui,
-                                        self.loader, self.sound) if hasattr(m, "tick")]
+        ticked = [m for m in (self.output, self.input, self.lowspeed, self.program, self.ui, self.loader,
+                              self.sound) if hasattr(m, "tick")]
+        self._ticks = [m.tick for m in ticked]
+        # Idle passes (docs/architecture.md, "Idle passes"): every ticked module and every plant says how many
+        # passes ahead change nothing but time counters; a module that cannot tell keeps the brick ticking.
+        self._idle_checks = [getattr(m, "idle_ms", None) for m in ticked]
+        self._skips = [m.skip for m in ticked if hasattr(m, "skip")]
+        self._can_idle = all(self._idle_checks) and all(hasattr(p, "idle") for p in self.world.plants)
 
     def _install_placeholder(self, name: str) -> None:
         status, handle = self.loader.open_write(name, len(RXE_PLACEHOLDER), "internal")
@@ -124,32 +134,96 @@ class VirtualBrick:
     def handle(self, telegram: bytes, link: str = "usb") -> bytes | None:
         """Run one request telegram (reference §1) and return the reply telegram, or None."""
         with self.lock:
+            rt = self._realtime
+            if rt is not None and rt.active:
+                rt.catch_up()  # the telegram meets the brick where the wall clock has brought it
+            now = self._now_ms
             tracer = self.tracer
             if tracer is not None:
-                tracer("in", bytes(telegram), self.now_ms)
+                tracer("in", bytes(telegram), now)
             if self.samba:
                 return None
-            reply = self.command.handle(telegram, link, self.now_ms)
+            reply = self.command.handle(telegram, link, now)
             if tracer is not None and reply is not None:
-                tracer("out", reply, self.now_ms)
+                tracer("out", reply, now)
+            if rt is not None and rt.active and not rt.busy and self._can_idle and self.idle_ms() <= 0:
+                rt.poke()  # the telegram gave a quiescent brick work: the pacer ticks it from now on
             return reply
 
     # -- time -------------------------------------------------------------------------------------------
+    @property
+    def now_ms(self) -> int:
+        """Brick time in ms (on the real-time clock, first caught up to the wall clock)."""
+        rt = self._realtime
+        if rt is not None and rt.active and not self._advancing:
+            rt.catch_up()
+        return self._now_ms
+
     def tick(self) -> None:
         """One firmware pass, then one 1 ms physics step."""
         with self.lock:
-            now = self.now_ms
-            if not self.samba:
-                for t in self._ticks:
-                    t(now)
-            self._step(0.001)
-            self.now_ms = now + 1
+            advancing, self._advancing = self._advancing, True
+            try:
+                now = self._now_ms
+                if not self.samba:
+                    for t in self._ticks:
+                        t(now)
+                self._step(0.001)
+                self._now_ms = now + 1
+            finally:
+                self._advancing = advancing
 
     def run_for(self, ms: int) -> None:
+        """Advance ``ms`` passes.  Stretches of idle passes (:meth:`idle_ms`) are skipped in one step that
+        advances only what depends on time — the modules' counters, the world's clock and battery, ``now_ms`` —
+        with the same result as ticking through them (tests/emulator/test_idle.py compares every observable)."""
+        left = int(ms)
+        if left <= 0:
+            return
         with self.lock:
-            tick = self.tick
-            for _ in range(int(ms)):
-                tick()
+            advancing, self._advancing = self._advancing, True
+            try:
+                tick = self.tick
+                can_idle = self._can_idle
+                while left > 0:
+                    ahead = self._idle_passes() if can_idle else 0
+                    if ahead > 0:
+                        n = ahead if ahead < left else left
+                        self._skip(n)
+                        left -= n
+                        continue
+                    n = left if left < _TICKS_BETWEEN_IDLE_CHECKS else _TICKS_BETWEEN_IDLE_CHECKS
+                    for _ in range(n):
+                        tick()
+                    left -= n
+            finally:
+                self._advancing = advancing
+
+    def idle_ms(self) -> int:
+        """How many passes from now provably change nothing but time counters (0: the next pass is needed)."""
+        with self.lock:
+            return self._idle_passes() if self._can_idle else 0
+
+    def _idle_passes(self) -> int:
+        now = self._now_ms
+        ahead = self.world.idle_steps(not self.samba, 0.001)
+        if ahead <= 0 or self.samba:  # in SAM-BA no firmware pass runs: the world alone decides
+            return ahead
+        for check in self._idle_checks:
+            n = check(now)
+            if n <= 0:
+                return 0
+            if n < ahead:
+                ahead = n
+        return ahead
+
+    def _skip(self, n: int) -> None:
+        now = self._now_ms
+        if not self.samba:
+            for skip in self._skips:
+                skip(n, now)
+        self.world.skip(n, 0.001)
+        self._now_ms = now + n
 
     def start_realtime(self) -> None:
         """Tick from a daemon thread paced to the wall clock (``time.perf_counter``)."""
@@ -179,7 +253,7 @@ class VirtualBrick:
 
         msg = codec.SetOutputState(port=0xFF, power=0, mode=int(OutputMode.IDLE), regulation_mode=0, turn_ratio=0,
                                    run_state=int(RunState.IDLE), tacho_limit_deg=0)
-        self.output.SetOutputState(msg, Context("internal", self.now_ms, self))
+        self.output.SetOutputState(msg, Context("internal", self._now_ms, self))
 
     def power_off(self, now_ms: int) -> None:
         """The sleep timer expired: stop the program and coast the motors; the brick keeps answering."""

@@ -2,8 +2,13 @@
 
 :class:`VirtualClock` — time moves only when the brick ticks; a client's ``sleep(s)`` advances the brick by that
 many 1 ms ticks, so an emulated run is deterministic and as fast as the CPU allows.
-:class:`RealTimeClock` — a daemon thread ticks the brick paced to the wall clock (``time.perf_counter``),
-catching up in bursts when it falls behind; ``sleep`` waits on the wall clock.
+:class:`RealTimeClock` — the brick's 1 ms ticks paced to the wall clock (``time.perf_counter``).  The brick catches
+up on demand — before it handles a telegram and whenever its time is read — so every telegram sees the brick
+exactly where the wall clock has brought it.  Between telegrams one thread per process (:class:`Pacer`) keeps the
+real-time bricks caught up: every millisecond those with work that needs ticking (a motor moving, a program
+running, an I²C transaction…), and every :data:`IDLE_REVISIT_MS` the quiescent ones, whose idle passes
+``VirtualBrick.run_for`` skips in one step (the result is the same as ticking).  So N served bricks cost one thread,
+and an idle brick costs next to nothing.
 """
 
 from __future__ import annotations
@@ -12,7 +17,13 @@ import threading
 import time
 from typing import Protocol
 
-__all__ = ["Tickable", "VirtualClock", "RealTimeClock"]
+__all__ = ["Tickable", "VirtualClock", "RealTimeClock", "Pacer", "IDLE_FOREVER_MS", "IDLE_REVISIT_MS"]
+
+#: What an ``idle_ms`` check answers when no pass ahead is needed.
+IDLE_FOREVER_MS = 1 << 62
+#: How often the pacer catches up a quiescent brick (so a backlog only builds up on a starved host, and reading
+#: ``now_ms`` never has much to do).
+IDLE_REVISIT_MS = 50
 
 
 class Tickable(Protocol):
@@ -20,6 +31,8 @@ class Tickable(Protocol):
     now_ms: int
 
     def tick(self) -> None: ...
+
+    def run_for(self, ms: int) -> None: ...
 
 
 class VirtualClock:
@@ -34,25 +47,29 @@ class VirtualClock:
     def sleep(self, seconds: float) -> None:
         n = round(seconds * 1000.0)
         if n > 0:
-            with self.brick.lock:
-                tick = self.brick.tick
-                for _ in range(n):
-                    tick()
+            self.brick.run_for(n)
 
 
 class RealTimeClock:
-    """Ticks ``brick`` once per wall-clock millisecond from a daemon thread.
+    """Keeps ``brick`` at the wall clock: ``catch_up()`` runs the ticks the wall clock owes (the brick calls it
+    before each telegram and when its time is read; the process's :class:`Pacer` calls it in between).
 
-    If the thread is late (GC pause, busy host) it runs the missed ticks in a burst of at most ``max_burst``
-    (beyond that it drops the backlog and counts it in ``dropped_ms``) so brick time never runs away from the wall.
+    If the brick is late (GC pause, busy host) the missed ticks run in a burst of at most ``max_burst``; beyond
+    that the backlog is dropped and counted in ``dropped_ms``, so brick time never runs away from the wall.
     """
 
     def __init__(self, brick: Tickable, max_burst: int = 200) -> None:
         self.brick = brick
         self.max_burst = max_burst
         self.dropped_ms = 0
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self.active = False
+        self._start = 0.0
+        self._done = 0
+        self._pacer: Pacer | None = None
+        self._thread: threading.Thread | None = None  #: the pacer thread while active
+        #: wall time (perf_counter) at which the pacer next catches this brick up, and whether it was busy
+        self.next_at = 0.0
+        self.busy = True
 
     def monotonic(self) -> float:
         return self.brick.now_ms / 1000.0
@@ -63,38 +80,122 @@ class RealTimeClock:
 
     @property
     def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
+        return self.active and self._thread is not None and self._thread.is_alive()
 
     def start(self) -> None:
-        if self.running:
+        if self.active:
             return
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="nxt-brick-realtime", daemon=True)
-        self._thread.start()
+        with self.brick.lock:
+            self._start = time.perf_counter()
+            self._done = 0
+            self.active = True
+            self.busy = True
+            self.next_at = self._start
+        self._pacer = Pacer.shared()
+        self._thread = self._pacer.add(self)
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        self._thread = None
+        if not self.active:
+            return
+        with self.brick.lock:
+            self.active = False
+        if self._pacer is not None:
+            self._pacer.remove(self)
+        self._pacer = None
 
-    def _run(self) -> None:
+    def catch_up(self) -> None:
+        """Run the ticks the wall clock owes (idle passes skipped in one step by ``run_for``)."""
         brick = self.brick
-        perf = time.perf_counter
-        start = perf()
-        done = 0
-        while not self._stop.is_set():
-            due = int((perf() - start) * 1000.0) - done
+        with brick.lock:
+            if not self.active or getattr(brick, "_advancing", False):
+                return  # stopped, or called from inside a pass (a program reading the time)
+            due = int((time.perf_counter() - self._start) * 1000.0) - self._done
+            if due <= 0:
+                return
             if due > self.max_burst:
                 self.dropped_ms += due - self.max_burst
-                done += due - self.max_burst
+                self._done += due - self.max_burst
                 due = self.max_burst
-            if due > 0:
-                with brick.lock:
-                    for _ in range(due):
-                        brick.tick()
-                done += due
-            next_at = start + (done + 1) / 1000.0
-            wait = next_at - perf()
+            brick.run_for(due)
+            self._done += due
+
+    def schedule_next(self) -> float:
+        """After a catch-up: when the pacer should come back (the next ms if the brick has work, else later)."""
+        brick = self.brick
+        idle = getattr(brick, "idle_ms", None)
+        ahead = idle() if idle is not None else 0
+        self.busy = ahead <= 0
+        ms = 1 if self.busy else min(ahead, IDLE_REVISIT_MS)
+        self.next_at = self._start + (self._done + ms) / 1000.0
+        return self.next_at
+
+    def poke(self) -> None:
+        """The brick may have been given work (a telegram): have the pacer look at it now."""
+        pacer = self._pacer
+        if pacer is not None and not self.busy:
+            self.next_at = 0.0
+            pacer.wake()
+
+
+class Pacer:
+    """One thread per process that keeps every active :class:`RealTimeClock` caught up (see the module doc)."""
+
+    _shared: Pacer | None = None
+    _shared_lock = threading.Lock()
+
+    @classmethod
+    def shared(cls) -> Pacer:
+        with cls._shared_lock:
+            if cls._shared is None:
+                cls._shared = cls()
+            return cls._shared
+
+    def __init__(self) -> None:
+        self._clocks: list[RealTimeClock] = []
+        self._lock = threading.Lock()
+        self._wakeup = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def add(self, clock: RealTimeClock) -> threading.Thread:
+        with self._lock:
+            if clock not in self._clocks:
+                self._clocks.append(clock)
+            if self._thread is None or not self._thread.is_alive():
+                self._thread = threading.Thread(target=self._run, name="nxt-brick-pacer", daemon=True)
+                self._thread.start()
+            thread = self._thread
+        self._wakeup.set()
+        return thread
+
+    def remove(self, clock: RealTimeClock) -> None:
+        with self._lock:
+            if clock in self._clocks:
+                self._clocks.remove(clock)
+            last = not self._clocks
+            thread = self._thread
+        self._wakeup.set()
+        if last and thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=2.0)  # the thread ends when it has no clock left
+
+    def wake(self) -> None:
+        self._wakeup.set()
+
+    def _run(self) -> None:
+        while True:
+            self._wakeup.clear()  # before the scan: a poke during it makes the wait below return at once
+            with self._lock:
+                clocks = list(self._clocks)
+                if not clocks:
+                    self._thread = None
+                    return
+            now = time.perf_counter()
+            next_at = now + IDLE_REVISIT_MS / 1000.0
+            for clock in clocks:
+                if clock.next_at <= now:
+                    clock.catch_up()
+                    clock.schedule_next()
+                if clock.next_at < next_at:
+                    next_at = clock.next_at
+            wait = next_at - time.perf_counter()
             if wait > 0:
-                self._stop.wait(wait)
+                self._wakeup.wait(wait)

@@ -48,6 +48,8 @@ from nxt_proto.constants import INPUT_PORTS, SENSOR_MODE_MASK, SENSOR_SLOPE_MASK
 from nxt_proto.iomap import INPUT_IOMAP, INPUT_RECORD, INPUT_RECORD_SIZE, patch_records, struct_of
 from nxt_proto.status import Status
 
+from .clock import IDLE_FOREVER_MS
+
 SENSOR_RESOLUTION = 1023
 
 INVALID_RELOAD_NORMAL = 20
@@ -192,6 +194,26 @@ class Input:
                 p.invalid = 0
             if not p.invalid:
                 self._calc(p, t, now_ms)
+
+    def idle_ms(self, now_ms: int) -> int:
+        """Unlimited when no port reads its device on a pass (no type change pending, and every type is one the
+        firmware computes nothing for: no sensor, lowspeed, highspeed, colour); else 0.  A port that reads its
+        device each ms (a gyro, a touch sensor …) keeps the brick ticking, since a reading may draw noise or
+        depend on the time."""
+        for p in self._ports:
+            t = p.type
+            if t != p.old_type or t in _FULL_SCALE or t in _PLAIN or t == _CUSTOM or t == _TEMPERATURE:
+                return 0
+        return IDLE_FOREVER_MS
+
+    def skip(self, n: int, now_ms: int) -> None:
+        """``n`` idle passes at once: the invalid timers count down as they would."""
+        for p in self._ports:
+            if p.invalid_timer > n:
+                p.invalid_timer -= n
+            else:
+                p.invalid_timer = 0
+                p.invalid = 0
 
     def _setup_type(self, p: _InPort, t: int) -> None:
         if t in (_T.SOUND_DB, _T.SOUND_DBA):

@@ -35,6 +35,7 @@ from nxt_proto import codec
 from nxt_proto.constants import FILENAME_MAX_CHARS
 from nxt_proto.status import Status
 
+from .clock import IDLE_FOREVER_MS
 from .flash import KIND_DATA, KIND_SYSTEM, MAX_FILES, FlashFile, FlashStore, sectors_for
 
 __all__ = ["Loader", "valid_name", "parse_pattern", "LEGAL_CHARS", "MAX_HANDLES", "MAX_WRITERS"]
@@ -104,6 +105,12 @@ class Loader:
         if self._dirty_since_ms is not None and now_ms - self._dirty_since_ms >= 1000:
             self._dirty_since_ms = None
             self.store.flush()
+
+    def idle_ms(self, now_ms: int) -> int:
+        """Passes before dirty data files are due to be persisted (unlimited when nothing is dirty)."""
+        if self._dirty_since_ms is None:
+            return IDLE_FOREVER_MS
+        return max(0, self._dirty_since_ms + 1000 - now_ms)
 
     @property
     def free_bytes(self) -> int:

@@ -36,6 +36,8 @@ from nxt_proto import codec
 from nxt_proto.constants import INPUT_PORTS, LS_BUFFER, SensorType
 from nxt_proto.status import Status
 
+from .clock import IDLE_FOREVER_MS
+
 BUS_BITS_PER_MS = 10  #: ≈10 kbit/s bit-banged I²C (§7)
 BITS_PER_BYTE = 9  #: 8 data bits + ACK
 SETUP_MS = 1  #: one firmware pass to load the buffer and send the start condition
@@ -95,6 +97,13 @@ class LowSpeed:
                 self._finish(ch, _ERROR)
             elif now_ms >= ch.done_ms:
                 self._complete(port, ch, now_ms)
+
+    def idle_ms(self, now_ms: int) -> int:
+        """Unlimited while no transaction is in flight (a pass then only notes the time); else 0."""
+        return 0 if self._busy else IDLE_FOREVER_MS
+
+    def skip(self, n: int, now_ms: int) -> None:
+        self._now_ms = now_ms + n - 1  # the time of the last skipped pass
 
     def _finish(self, ch: _Channel, state: int) -> None:
         ch.state = state

@@ -34,6 +34,8 @@ from nxt_proto.constants import OUTPUT_PORTS, OutputMode, RegulationMode, RunSta
 from nxt_proto.iomap import OUTPUT_IOMAP, OUTPUT_RECORD, OUTPUT_RECORD_SIZE, patch_records, struct_of
 from nxt_proto.status import Status
 
+from .clock import IDLE_FOREVER_MS
+
 # --- firmware constants (§6) -------------------------------------------------------------------------------
 _MOTORON = int(OutputMode.MOTORON)
 _BRAKE = int(OutputMode.BRAKE)
@@ -228,6 +230,35 @@ class Output:
                 motor.drive(p.actual_speed, p.brake)
             if not p.flags & PENDING_UPDATES:
                 p.run_state_io = p.run_state
+
+    # --- idle: passes that change nothing but the regulation counter ---------------------------------------------
+    def idle_ms(self, now_ms: int) -> int:
+        """How many 1 ms passes from ``now_ms`` provably change nothing but what :meth:`skip` advances: unlimited
+        when every port is IDLE at speed 0, coasting, unregulated, with no update pending and its motor's encoder
+        where the last pass saw it (the pass then only counts ``reg_time`` and clears ``delta`` on each wrap);
+        else 0."""
+        motors = self._motors
+        for i, p in enumerate(self._ports):
+            if (p.flags & 0x7F or p.run_state != _IDLE or p.actual_speed or p.target_speed or p.set_speed
+                    or p.brake or p.regulation):
+                return 0
+            if not p.flags & PENDING_UPDATES and p.run_state_io != p.run_state:
+                return 0
+            motor = motors[i]
+            if motor is not None and motor.encoder_counts != p.last_encoder:
+                return 0
+        return IDLE_FOREVER_MS
+
+    def skip(self, n: int, now_ms: int) -> None:
+        """``n`` idle passes at once (see :meth:`idle_ms`): the regulation timer wraps as it would."""
+        period = REGULATION_TIME_MS + 1
+        for p in self._ports:
+            to_wrap = max(1, period - p.reg_time)
+            if n >= to_wrap:
+                p.delta = 0  # _regulate is a no-op without regulation; the pass clears delta on each wrap
+                p.reg_time = (n - to_wrap) % period
+            else:
+                p.reg_time += n
 
     # --- update flags (c_output cOutputCtrl) ------------------------------------------------------------------
     def _apply_flags(self, p: _Port) -> None:

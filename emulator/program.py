@@ -30,6 +30,8 @@ from nxt_proto.commands import BY_NAME
 from nxt_proto.constants import MAILBOX_COUNT, MAILBOX_DEPTH, MESSAGE_MAX_BYTES, OutputMode, RunState
 from nxt_proto.status import Status, error_for
 
+from .clock import IDLE_FOREVER_MS
+
 __all__ = ["BrickProgram", "ProgramApi", "Program", "register", "registered", "MailboxEcho", "Datalogger",
            "RXE_PLACEHOLDER"]
 
@@ -293,6 +295,10 @@ class Program:
             self.errors.append((self.brick.now_ms, str(self.running), repr(exc)))
             self.brick.stats["program_errors"] = self.brick.stats.get("program_errors", 0) + 1
             return False
+
+    def idle_ms(self, now_ms: int) -> int:
+        """Unlimited when no program runs; a running program gets every pass."""
+        return 0 if self.instance is not None else IDLE_FOREVER_MS
 
     def tick(self, now_ms: int) -> None:
         inst = self.instance

@@ -13,6 +13,8 @@ import struct
 from nxt_proto.constants import SOUND_LEVEL_MAX
 from nxt_proto.status import Status
 
+from .clock import IDLE_FOREVER_MS
+
 __all__ = ["Sound", "MIN_HZ", "MAX_HZ", "MIN_MS"]
 
 MIN_HZ = 220
@@ -40,6 +42,12 @@ class Sound:
     def tick(self, now_ms: int) -> None:
         if self.state == STATE_TONE and now_ms >= self.until_ms:
             self.state = STATE_IDLE
+
+    def idle_ms(self, now_ms: int) -> int:
+        """Passes before a tone ends (unlimited when none plays)."""
+        if self.state == STATE_TONE:
+            return max(0, self.until_ms - now_ms)
+        return IDLE_FOREVER_MS
 
     def _file_exists(self, name: str) -> bool:
         loader = getattr(self.brick, "loader", None)

@@ -19,6 +19,8 @@ from nxt_proto import codec
 from nxt_proto.constants import SOUND_LEVEL_MAX, Property
 from nxt_proto.status import Status
 
+from .clock import IDLE_FOREVER_MS
+
 __all__ = ["Ui", "DEFAULT_SLEEP_MINUTES"]
 
 DEFAULT_SLEEP_MINUTES = 10
@@ -47,6 +49,13 @@ class Ui:
             self.power_offs.append(now_ms)
             if self.brick is not None:
                 self.brick.power_off(now_ms)
+
+    def idle_ms(self, now_ms: int) -> int:
+        """Passes before the sleep timer expires (unlimited when it is off)."""
+        limit = self.sleep_limit_ms
+        if not limit:
+            return IDLE_FOREVER_MS
+        return max(0, self.last_keepalive_ms + limit - now_ms)
 
     def GetBatteryLevel(self, msg, ctx):
         return codec.GetBatteryLevelReply(self.world.battery.reported_mv())

@@ -211,6 +211,29 @@ class TorqueSchedule:
         motor.set_external_torque(fric, "friction")
 
 
+_COAST_QUEUES: dict[tuple[float, float], list[list]] = {}
+
+
+def _coast_queue(delay_s: float, dt_s: float) -> list[list]:
+    """The drive-delay queue a motor settles into when the firmware sends ``drive(0, False)`` before every step
+    of ``dt_s``: found by running exactly the float operations of ``drive`` and ``step`` until it repeats."""
+    key = (delay_s, dt_s)
+    queue = _COAST_QUEUES.get(key)
+    if queue is None:
+        queue = []
+        for _ in range(100_000):
+            before = [list(c) for c in queue]
+            queue.append([delay_s, 0, False])
+            while queue and queue[0][0] <= 1e-12:
+                queue.pop(0)
+            for cmd in queue:
+                cmd[0] -= dt_s
+            if queue == before:
+                break
+        _COAST_QUEUES[key] = queue
+    return queue
+
+
 class MotorPlant:
     """One simulated NXT motor on an output port (implements ``MotorPort``).
 
@@ -446,6 +469,30 @@ class MotorPlant:
                 self._supply = duty * (i if pwm > 0 else -i)
         if self._noise > 0.0:
             self._current += self._noise * float(self._rng.standard_normal())
+
+    def idle(self, driven: bool = True, dt_s: float = 0.001) -> bool:
+        """True when a step of ``dt_s`` changes nothing: bridge off and coasting, shaft at rest and held there by
+        friction, the load at rest in its play, no noise to draw, and the drive-delay queue in the steady state of
+        a firmware that calls ``drive(0, False)`` every pass (``driven``) or empty (no firmware pass)."""
+        if self._pwm or self._brake or self._omega != 0.0 or self._plant_torque != 0.0 or self._noise > 0.0:
+            return False
+        if self._pending != (_coast_queue(self._delay, dt_s) if driven and self._delay > 0.0 else []):
+            return False
+        tl, fl = self._ext_const, self._ext_fric
+        if (tl if tl >= 0.0 else -tl) > self._ts + fl:
+            return False  # the load torque would break the shaft loose
+        bl, theta, load = self._bl, self._theta, self._load
+        if bl <= 0.0:
+            if load != theta:
+                return False
+        elif (tl if tl >= 0.0 else -tl) > fl:
+            if load != theta + (1.0 if tl > 0.0 else -1.0) * bl:
+                return False
+        elif not theta - bl <= load <= theta + bl:
+            return False
+        # a coasting bridge at rest reads exactly +0.0 A (the step writes 0.0, not -0.0)
+        return self._current == 0.0 and self._supply == 0.0 and math.copysign(1.0, self._current) > 0.0 \
+            and math.copysign(1.0, self._supply) > 0.0
 
     def _advance_pending(self, dt_s: float) -> None:
         pending = self._pending

@@ -12,6 +12,8 @@ from emulator.plants.motor import MotorParams, MotorPlant, MotorPort, TorqueSche
 #: Current of the brick itself (ARM, AVR, display, Bluetooth idle), drawn from the battery at all times.
 #: ~0.1 A: Hurbain measured 60–120 mA for an idle NXT with display on (philohome.com, NXT power).
 QUIESCENT_CURRENT_A = 0.1
+#: What :meth:`World.idle_steps` answers when no step ahead is needed.
+IDLE_FOREVER_STEPS = 1 << 62
 
 
 @runtime_checkable
@@ -36,6 +38,9 @@ class FreeMotors:
 
     def motor_ports(self) -> dict[int, MotorPort]:
         return dict(self.motors)
+
+    def idle(self, driven: bool = True, dt_s: float = 0.001) -> bool:
+        return all(m.idle(driven, dt_s) for m in self._list)
 
 
 class World:
@@ -126,6 +131,35 @@ class World:
             current += m.supply_current_a
         self.battery.step(dt_s, current)
         self.t_s = t + dt_s
+
+    def idle_steps(self, driven: bool = True, dt_s: float = 0.001) -> int:
+        """How many steps of ``dt_s`` provably change nothing but ``t_s`` and the battery (see :meth:`skip`):
+        0 with a timed event or torque schedule, or a plant that is not idle or cannot tell (no ``idle``); else
+        unlimited.  ``driven``: the firmware drives the motors before every step (else the brick is in SAM-BA)."""
+        if self._events or self._schedules:
+            return 0
+        for plant in self.plants:
+            idle = getattr(plant, "idle", None)
+            if idle is None or not idle(driven, dt_s):
+                return 0
+        return IDLE_FOREVER_STEPS
+
+    def skip(self, n: int, dt_s: float) -> None:
+        """``n`` idle steps at once (:meth:`idle_steps` > 0): the same float operations on the time and the
+        battery as ``n`` calls of :meth:`step`, nothing else (the plants are at a fixed point)."""
+        current = self.quiescent_current_a
+        for m in self._motor_list:
+            current += m.supply_current_a
+        battery = self.battery
+        if battery.params.discharge_mv_per_as and current > 0.0:
+            for _ in range(n):
+                battery.step(dt_s, current)
+        else:
+            battery.step(dt_s, current)  # sets current_a; the charge does not move
+        t = self.t_s
+        for _ in range(n):
+            t += dt_s
+        self.t_s = t
 
     def run(self, duration_s: float, dt_s: float = 0.001) -> None:
         """Step ``round(duration_s / dt_s)`` times."""
