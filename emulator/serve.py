@@ -63,7 +63,7 @@ from nxt_proto.status import FramingError
 
 from .linkmodel import NONE, LinkModel, get_link_model
 
-__all__ = ["Server", "ServedProcess", "main", "parse_address", "parse_link", "resolve_links", "LOOPBACK",
+__all__ = ["Server", "ServeLoop", "ServedProcess", "main", "parse_address", "parse_link", "resolve_links", "LOOPBACK",
            "ENDPOINTS", "DEFAULT_LINKS"]
 
 LOOPBACK = "127.0.0.1"
@@ -226,6 +226,129 @@ class _Endpoint:
         self.address = ""
 
 
+class ServeLoop:
+    """One selector thread with a timer heap, shared by any number of :class:`Server` s (``Server(..., loop=)``):
+    a process serving many bricks runs one loop for all their endpoints instead of a thread per brick.
+
+    Everything that touches the selector runs on the loop's thread (:meth:`call` runs a function there and waits
+    for it), so servers can be started and stopped while the loop serves the others.
+    """
+
+    def __init__(self) -> None:
+        self.sel: selectors.BaseSelector | None = None
+        self.timers: list[tuple[float, int, Callable[[], None], Server]] = []
+        self._seq = itertools.count()
+        self._thread: threading.Thread | None = None
+        self._stopping = threading.Event()
+        self._wake_r, self._wake_w = -1, -1
+        self._calls: list[tuple[Callable[[], Any], list]] = []
+        self._calls_lock = threading.Lock()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None
+
+    def start(self) -> ServeLoop:
+        if self._thread is not None:
+            return self
+        self._stopping.clear()
+        self.sel = selectors.DefaultSelector()
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
+        self.sel.register(self._wake_r, selectors.EVENT_READ, ("wake", None, None))
+        self._thread = threading.Thread(target=self._run, name="nxt-hil-serve", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        if self._thread is None:
+            return
+        self._stopping.set()
+        self.wake()
+        self._thread.join(timeout=5.0)
+        self._thread = None
+        for fd in (self._wake_r, self._wake_w):
+            if fd >= 0:
+                os.close(fd)
+        self._wake_r = self._wake_w = -1
+        if self.sel is not None:
+            self.sel.close()
+            self.sel = None
+        self.timers.clear()
+
+    def __enter__(self) -> ServeLoop:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def wake(self) -> None:
+        try:
+            os.write(self._wake_w, b"x")
+        except OSError:
+            pass
+
+    def call(self, fn: Callable[[], Any], timeout_s: float = 10.0) -> Any:
+        """Run ``fn`` on the loop's thread (inline when not running or already on it); its result or exception."""
+        if self._thread is None or threading.current_thread() is self._thread:
+            return fn()
+        done = threading.Event()
+        box: list = [done]
+        with self._calls_lock:
+            self._calls.append((fn, box))
+        self.wake()
+        if not done.wait(timeout_s):
+            raise TimeoutError(f"the serve loop did not run {fn!r} within {timeout_s:g} s")
+        if len(box) == 3:
+            raise box[2]
+        return box[1]
+
+    def schedule(self, due: float, fn: Callable[[], None], server: Server) -> None:
+        heapq.heappush(self.timers, (due, next(self._seq), fn, server))
+
+    def _run_calls(self) -> None:
+        with self._calls_lock:
+            calls, self._calls = self._calls, []
+        for fn, box in calls:
+            try:
+                box.append(fn())
+            except BaseException as exc:  # handed to the caller
+                box.extend((None, exc))
+            box[0].set()
+
+    def _run(self) -> None:
+        sel = self.sel
+        timers = self.timers
+        while not self._stopping.is_set():
+            timeout = None
+            if timers:
+                timeout = max(0.0, timers[0][0] - time.monotonic())
+            try:
+                events = sel.select(timeout)
+            except OSError:  # pragma: no cover - a closed fd slipped in
+                continue
+            for key, mask in events:
+                kind, data, server = key.data
+                if kind == "wake":
+                    try:
+                        os.read(self._wake_r, 4096)
+                    except OSError:
+                        pass
+                    self._run_calls()
+                    continue
+                server._event(kind, data, mask)
+            now = time.monotonic()
+            while timers and timers[0][0] <= now:
+                _, _, fn, server = heapq.heappop(timers)
+                try:
+                    fn()
+                except Exception as exc:
+                    server.errors += 1
+                    server._note(f"timer: {type(exc).__name__}: {exc}")
+        self._run_calls()  # nobody waits forever on a call made while stopping
+
+
 class Server:
     """Serve ``brick`` on the chosen endpoints.  ``tcp`` / ``nxt_server`` are (host, port); port 0 picks one.
 
@@ -235,11 +358,13 @@ class Server:
     a mapping such as ``{"pty": "none", "nxt_server": "bluetooth"}`` sets some (the others keep their default).
     ``link_models`` tells what each endpoint got.
     ``trace`` (a path or a text file) receives one JSON line per telegram in and out.
+    ``loop``: a :class:`ServeLoop` shared with other servers (default: one of its own, stopped with the server).
     """
 
     def __init__(self, brick, pty: bool = False, tcp: tuple[str, int] | None = None,
                  nxt_server: tuple[str, int] | None = None, link: LinkSpec = "auto",
-                 trace: str | IO[str] | None = None, realtime: bool = True, log: IO[str] | None = None):
+                 trace: str | IO[str] | None = None, realtime: bool = True, log: IO[str] | None = None,
+                 loop: ServeLoop | None = None):
         self.brick = brick
         self.models: dict[str, LinkModel] = resolve_links(link)
         self._want = {"pty": pty, "tcp": tcp, "nxt_server": nxt_server}
@@ -247,14 +372,15 @@ class Server:
         self._trace: IO[str] | None = None
         self._realtime = realtime
         self._log = log if log is not None else sys.stderr
+        self._own_loop = loop is None
+        self._loop = loop if loop is not None else ServeLoop()
         self._sel: selectors.BaseSelector | None = None
-        self._thread: threading.Thread | None = None
+        self._timers = self._loop.timers
+        self._started = False
         self._stopping = threading.Event()
-        self._wake_r, self._wake_w = -1, -1
-        self._timers: list[tuple[float, int, Callable[[], None]]] = []
-        self._seq = itertools.count()
         self._endpoints: dict[str, _Endpoint] = {}
         self._listeners: list[socket.socket] = []
+        self._refused: set[socket.socket] = set()
         self._pty_fds: list[int] = []
         self._started_realtime = False
         self._t0 = time.monotonic()
@@ -275,13 +401,25 @@ class Server:
         return host.strip("[]"), int(port)
 
     def start(self) -> Server:
-        if self._thread is not None:
+        if self._started:
             return self
-        self._sel = selectors.DefaultSelector()
-        self._wake_r, self._wake_w = os.pipe()
-        os.set_blocking(self._wake_r, False)
-        os.set_blocking(self._wake_w, False)
-        self._sel.register(self._wake_r, selectors.EVENT_READ, ("wake", None))
+        self._stopping.clear()
+        self._loop.start()
+        self._timers = self._loop.timers
+        try:
+            self._loop.call(self._open)
+        except BaseException:
+            if self._own_loop:
+                self._loop.stop()
+            raise
+        if self._realtime and hasattr(self.brick, "start_realtime"):
+            self.brick.start_realtime()
+            self._started_realtime = True
+        self._started = True
+        return self
+
+    def _open(self) -> None:
+        self._sel = self._loop.sel
         if isinstance(self._trace_spec, str):
             self._trace = open(self._trace_spec, "a", encoding="utf-8", buffering=1)  # noqa: SIM115
         else:
@@ -298,21 +436,17 @@ class Server:
         except BaseException:
             self._close_all()
             raise
-        if self._realtime and hasattr(self.brick, "start_realtime"):
-            self.brick.start_realtime()
-            self._started_realtime = True
-        self._thread = threading.Thread(target=self._run, name="nxt-hil-serve", daemon=True)
-        self._thread.start()
-        return self
 
     def stop(self) -> None:
-        if self._thread is None:
+        if not self._started:
             return
+        self._started = False
         self._stopping.set()
-        self._wake()
-        self._thread.join(timeout=5.0)
-        self._thread = None
-        self._close_all()
+        try:
+            self._loop.call(self._close_all)
+        finally:
+            if self._own_loop:
+                self._loop.stop()
         if self._started_realtime:
             self.brick.stop_realtime()
             self._started_realtime = False
@@ -327,19 +461,20 @@ class Server:
         for ep in self._endpoints.values():
             if ep.client is not None and ep.client.sock is not None:
                 self._drop(ep.client, notify=True)
+        for sock in list(self._refused):
+            self._close_refused(sock)
         for sock in self._listeners:
+            self._unregister(sock)
             sock.close()
         for fd in self._pty_fds:
+            self._unregister(fd)
             os.close(fd)
         self._listeners.clear()
         self._pty_fds.clear()
-        for fd in (self._wake_r, self._wake_w):
-            if fd >= 0:
-                os.close(fd)
-        self._wake_r = self._wake_w = -1
-        if self._sel is not None:
-            self._sel.close()
-            self._sel = None
+        # this server's timers go with it (a shared loop keeps the others')
+        self._timers[:] = [t for t in self._timers if t[3] is not self]
+        heapq.heapify(self._timers)
+        self._sel = None
         if self._trace is not None and isinstance(self._trace_spec, str):
             self._trace.close()
         self._trace = None
@@ -354,7 +489,7 @@ class Server:
         ep.address = os.ttyname(slave)
         ep.client = _Client(ep, master, None, ep.address)
         self._endpoints["pty"] = ep
-        self._sel.register(master, selectors.EVENT_READ, ("client", ep.client))
+        self._sel.register(master, selectors.EVENT_READ, ("client", ep.client, self))
 
     def _listen(self, name: str, framing: str, link: str, where: tuple[str, int]) -> None:
         host, port = where
@@ -369,52 +504,32 @@ class Server:
         bound = sock.getsockname()
         ep.address = f"[{bound[0]}]:{bound[1]}" if family == socket.AF_INET6 else f"{bound[0]}:{bound[1]}"
         self._endpoints[name] = ep
-        self._sel.register(sock, selectors.EVENT_READ, ("listen", (ep, sock)))
+        self._sel.register(sock, selectors.EVENT_READ, ("listen", (ep, sock), self))
 
-    # -- the loop -----------------------------------------------------------------------------------------------
-    def _wake(self) -> None:
+    # -- events from the loop ----------------------------------------------------------------------------------
+    def _event(self, kind: str, data: Any, mask: int) -> None:
         try:
-            os.write(self._wake_w, b"x")
-        except OSError:
-            pass
-
-    def _run(self) -> None:
-        while not self._stopping.is_set():
-            timeout = None
-            if self._timers:
-                timeout = max(0.0, self._timers[0][0] - time.monotonic())
-            try:
-                events = self._sel.select(timeout)
-            except OSError as exc:  # pragma: no cover - a closed fd slipped in
-                self._note(f"select failed: {exc}")
-                continue
-            for key, mask in events:
-                kind, data = key.data
-                try:
-                    if kind == "wake":
-                        os.read(self._wake_r, 4096)
-                    elif kind == "listen":
-                        self._accept(*data)
-                    elif kind == "refused":
-                        self._discard(data)
-                    elif mask & selectors.EVENT_WRITE and data.alive:
-                        self._flush(data)
-                    if kind == "client" and mask & selectors.EVENT_READ and data.alive:
-                        self._receive(data)
-                except Exception as exc:  # bad input or a vanished peer never takes the server down
-                    self.errors += 1
-                    self._note(f"{kind}: {type(exc).__name__}: {exc}")
-            now = time.monotonic()
-            while self._timers and self._timers[0][0] <= now:
-                _, _, fn = heapq.heappop(self._timers)
-                try:
-                    fn()
-                except Exception as exc:
-                    self.errors += 1
-                    self._note(f"timer: {type(exc).__name__}: {exc}")
+            if kind == "listen":
+                self._accept(*data)
+            elif kind == "refused":
+                self._discard(data)
+            elif mask & selectors.EVENT_WRITE and data.alive:
+                self._flush(data)
+            if kind == "client" and mask & selectors.EVENT_READ and data.alive:
+                self._receive(data)
+        except Exception as exc:  # bad input or a vanished peer never takes the server down
+            self.errors += 1
+            self._note(f"{kind}: {type(exc).__name__}: {exc}")
 
     def _schedule(self, due: float, fn: Callable[[], None]) -> None:
-        heapq.heappush(self._timers, (due, next(self._seq), fn))
+        self._loop.schedule(due, fn, self)
+
+    def _unregister(self, fileobj) -> None:
+        if self._sel is not None:
+            try:
+                self._sel.unregister(fileobj)
+            except (KeyError, ValueError):
+                pass
 
     def _accept(self, ep: _Endpoint, listener: socket.socket) -> None:
         try:
@@ -432,7 +547,7 @@ class Server:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         client = _Client(ep, sock.fileno(), sock, peer_text)
         ep.client = client
-        self._sel.register(sock, selectors.EVENT_READ, ("client", client))
+        self._sel.register(sock, selectors.EVENT_READ, ("client", client, self))
 
     def _refuse(self, ep: _Endpoint, sock: socket.socket, peer: str) -> None:
         """Say why in one line, half-close, and discard what the peer still sends until it closes (closing at once
@@ -445,11 +560,13 @@ class Server:
             sock.close()
             return
         sock.setblocking(False)
-        self._sel.register(sock, selectors.EVENT_READ, ("refused", sock))
+        self._sel.register(sock, selectors.EVENT_READ, ("refused", sock, self))
+        self._refused.add(sock)
         self._schedule(time.monotonic() + 2.0, lambda: self._close_refused(sock))
         self._note(f"{ep.name}: refused {peer} (busy with {ep.client.peer})")
 
     def _close_refused(self, sock: socket.socket) -> None:
+        self._refused.discard(sock)
         if sock.fileno() < 0:
             return
         if self._sel is not None:
@@ -619,7 +736,8 @@ class Server:
         if writing != client.writing:  # a selector syscall only when the write interest changes
             client.writing = writing
             events = selectors.EVENT_READ | (selectors.EVENT_WRITE if writing else 0)
-            self._sel.modify(client.sock if client.sock is not None else client.fd, events, ("client", client))
+            fileobj = client.sock if client.sock is not None else client.fd
+            self._sel.modify(fileobj, events, ("client", client, self))
 
     # -- tracing and notes --------------------------------------------------------------------------------------
     def _now_ms(self) -> float:

@@ -15,7 +15,16 @@ from pathlib import Path
 import pytest
 from links_helpers import Wrapped
 
-from emulator.serve import DEFAULT_LINKS, ServedProcess, Server, main, parse_address, parse_link, resolve_links
+from emulator.serve import (
+    DEFAULT_LINKS,
+    ServedProcess,
+    ServeLoop,
+    Server,
+    main,
+    parse_address,
+    parse_link,
+    resolve_links,
+)
 from hil.errors import LinkClosed
 from hil.transports import open_transport
 from nxt_proto import codec
@@ -345,3 +354,28 @@ def test_pipelined_requests_are_answered_in_order_without_latency(brick, endpoin
     ports = [codec.decode_reply(data[i * frame_len + 2:(i + 1) * frame_len], "GetOutputState").port
              for i in range(len(requests))]
     assert ports == [p % 3 for p in range(30)]
+
+
+def test_servers_sharing_one_loop_serve_their_own_brick_and_stop_independently():
+    from emulator import VirtualBrick
+
+    bricks = [VirtualBrick(seed=s) for s in (1, 2, 3)]
+    with ServeLoop() as loop:
+        servers = [Server(b, tcp=("127.0.0.1", 0), link="none", loop=loop).start() for b in bricks]
+        try:
+            names = []
+            for server in servers:
+                with open_transport(f"tcp://{server.endpoints['tcp']}") as t:
+                    names.append(codec.decode_reply(t.request(b"\x01\x9b"), "GetDeviceInfo").bt_address)
+            assert [n[:6].hex(":").upper() for n in names] == [b.comm.bt_address for b in bricks]
+            servers[1].stop()  # the others keep being served by the shared loop
+            with open_transport(f"tcp://{servers[2].endpoints['tcp']}") as t:
+                assert _fw(t) > 0
+            with pytest.raises(OSError):
+                socket.create_connection(servers[1].address("tcp"), timeout=1.0).close()
+        finally:
+            for server in servers:
+                server.stop()
+            for b in bricks:
+                b.close()
+    assert not loop.running

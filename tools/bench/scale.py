@@ -2,7 +2,9 @@
 (target ≥ 100), and the memory each brick costs.
 
 The server process (this script with ``--serve N``) holds N ``VirtualBrick``s, each on the real-time clock and
-served by its own ``emulator.serve.Server`` on a 127.0.0.1 TCP port (link model none).  The clients run in another
+served by its own ``emulator.serve.Server`` on a 127.0.0.1 TCP port (link model none); the servers share one
+``ServeLoop`` (one selector thread) and the bricks the process's one pacer (``--loop-per-brick``: a selector
+thread per brick, for comparison).  The clients run in another
 process (this one): one selector loop keeps a connection per brick and sends each a GetOutputState 50 times a
 second, staggered, measuring every round trip.  N grows until the p99 passes 5 ms (or the client falls behind its
 schedule).  The baseline is the same client against N raw echo sockets in one server process (``--serve-echo N``),
@@ -41,7 +43,7 @@ def machine() -> str:
 
 # -- the server process --------------------------------------------------------------------------------------
 
-def serve(n: int, ready: str, echo: bool, shared_ticker_ms: int = 0) -> None:
+def serve(n: int, ready: str, echo: bool, loop_per_brick: bool = False) -> None:
     import io
     import signal
     import threading
@@ -79,27 +81,15 @@ def serve(n: int, ready: str, echo: bool, shared_ticker_ms: int = 0) -> None:
         threading.Thread(target=loop, daemon=True).start()
     else:
         from emulator import VirtualBrick
-        from emulator.serve import Server
+        from emulator.serve import ServeLoop, Server
 
+        # the process's bricks share one selector loop (ServeLoop) and, being on the real-time clock, one pacer
+        loop = ServeLoop().start() if n and not loop_per_brick else None
         bricks = [VirtualBrick(seed=i) for i in range(n)]
         for b in bricks:
-            s = Server(b, tcp=("127.0.0.1", 0), link="none", log=io.StringIO(), realtime=not shared_ticker_ms)
+            s = Server(b, tcp=("127.0.0.1", 0), link="none", log=io.StringIO(), loop=loop)
             servers.append(s.start())
             endpoints.append(s.endpoints["tcp"])
-        if shared_ticker_ms:
-            # the experiment behind the report's proposed fix: one thread paces every brick to the wall clock,
-            # waking every shared_ticker_ms and running the due 1 ms ticks in a burst, instead of one thread per
-            # brick waking every millisecond
-            def ticker() -> None:
-                t0 = time.perf_counter()
-                done = 0
-                while not stop.is_set():
-                    due = int((time.perf_counter() - t0) * 1000) - done
-                    for b in bricks:
-                        b.run_for(due)
-                    done += due
-                    stop.wait(shared_ticker_ms / 1000)
-            threading.Thread(target=ticker, daemon=True).start()
     tmp = ready + ".tmp"
     Path(tmp).write_text(json.dumps({"endpoints": endpoints, "rss_kb": rss_kb(os.getpid())}))
     os.replace(tmp, ready)
@@ -117,12 +107,12 @@ def rss_kb(pid: int) -> int:
 
 
 class ServerProcess:
-    def __init__(self, n: int, echo: bool = False, shared_ticker_ms: int = 0):
+    def __init__(self, n: int, echo: bool = False, loop_per_brick: bool = False):
         self.dir = tempfile.TemporaryDirectory(prefix="nxt-scale-")
         ready = Path(self.dir.name) / "ready.json"
         flag = "--serve-echo" if echo else "--serve"
         self.proc = subprocess.Popen([sys.executable, __file__, flag, str(n), "--ready-file", str(ready),
-                                      "--shared-ticker-ms", str(shared_ticker_ms)])
+                                      *(["--loop-per-brick"] if loop_per_brick else [])])
         deadline = time.monotonic() + 60 + n * 0.5
         while not ready.exists():
             if self.proc.poll() is not None or time.monotonic() > deadline:
@@ -194,8 +184,8 @@ def main(argv=None) -> int:
     ap.add_argument("--serve", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--serve-echo", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--ready-file", help=argparse.SUPPRESS)
-    ap.add_argument("--shared-ticker-ms", type=int, default=0,
-                    help="experiment: pace all bricks from one thread every N ms instead of one thread per brick")
+    ap.add_argument("--loop-per-brick", action="store_true",
+                    help="comparison: one selector thread per brick (ServeLoop each) instead of one per process")
     ap.add_argument("--seconds", type=float, default=5.0, help="measurement per brick count (default 5 s)")
     ap.add_argument("--rate-hz", type=float, default=50.0, help="round trips per second per brick")
     ap.add_argument("--p99-ms", type=float, default=5.0)
@@ -203,11 +193,11 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.serve is not None or args.serve_echo is not None:
         serve(args.serve if args.serve is not None else args.serve_echo, args.ready_file, args.serve is None,
-              args.shared_ticker_ms)
+              args.loop_per_brick)
         return 0
     print(machine())
-    if args.shared_ticker_ms:
-        print(f"experiment: one shared ticker thread every {args.shared_ticker_ms} ms (not the shipped design)")
+    if args.loop_per_brick:
+        print("comparison: one ServeLoop (selector thread) per brick instead of one for the process")
     empty = ServerProcess(0)
     base_rss = empty.rss_kb()
     empty.close()
@@ -222,7 +212,7 @@ def main(argv=None) -> int:
             e = drive(echo.endpoints, args.rate_hz, args.seconds)
         finally:
             echo.close()
-        srv = ServerProcess(n, shared_ticker_ms=args.shared_ticker_ms)
+        srv = ServerProcess(n, loop_per_brick=args.loop_per_brick)
         try:
             drive(srv.endpoints, args.rate_hz, 0.5)  # warm-up, not measured
             r = drive(srv.endpoints, args.rate_hz, args.seconds)
