@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from nxt_proto.commands import BY_NAME
 from nxt_proto.constants import ModuleId, OutputMode, RunState
 
 from .clock import RealTimeClock, VirtualClock
@@ -43,6 +44,11 @@ log = logging.getLogger("emulator.brick")
 
 #: While the brick is busy, ``run_for`` looks again whether it has become idle after this many ticks.
 _TICKS_BETWEEN_IDLE_CHECKS = 8
+#: (system bit, opcode) of the commands a client polls with, which only read: they cannot give a quiescent brick
+#: work, so the real-time brick skips the idle check after them (the pacer would notice within IDLE_REVISIT_MS).
+_QUERIES = frozenset((int(c.system), c.opcode) for c in (BY_NAME[name] for name in (
+    "GetOutputState", "GetInputValues", "GetBatteryLevel", "KeepAlive", "LSGetStatus", "GetCurrentProgramName",
+    "ReadIOMap", "GetFirmwareVersion", "GetDeviceInfo", "BTGetAddress", "PollCommandLength", "GetProperty")))
 
 Tracer = Callable[[str, bytes, int], None]
 
@@ -146,7 +152,8 @@ class VirtualBrick:
             reply = self.command.handle(telegram, link, now)
             if tracer is not None and reply is not None:
                 tracer("out", reply, now)
-            if rt is not None and rt.active and not rt.busy and self._can_idle and self.idle_ms() <= 0:
+            if (rt is not None and rt.active and not rt.busy and self._can_idle and len(telegram) > 1
+                    and (telegram[0] & 1, telegram[1]) not in _QUERIES and self.idle_ms() <= 0):
                 rt.poke()  # the telegram gave a quiescent brick work: the pacer ticks it from now on
             return reply
 
@@ -164,14 +171,18 @@ class VirtualBrick:
         with self.lock:
             advancing, self._advancing = self._advancing, True
             try:
-                now = self._now_ms
-                if not self.samba:
-                    for t in self._ticks:
-                        t(now)
-                self._step(0.001)
-                self._now_ms = now + 1
+                self._pass()
             finally:
                 self._advancing = advancing
+
+    def _pass(self) -> None:
+        # tick() without the lock and the flag: run_for holds both for all its passes
+        now = self._now_ms
+        if not self.samba:
+            for t in self._ticks:
+                t(now)
+        self._step(0.001)
+        self._now_ms = now + 1
 
     def run_for(self, ms: int) -> None:
         """Advance ``ms`` passes.  Stretches of idle passes (:meth:`idle_ms`) are skipped in one step that
@@ -183,7 +194,7 @@ class VirtualBrick:
         with self.lock:
             advancing, self._advancing = self._advancing, True
             try:
-                tick = self.tick
+                tick = self._pass
                 can_idle = self._can_idle
                 while left > 0:
                     ahead = self._idle_passes() if can_idle else 0

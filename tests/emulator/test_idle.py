@@ -59,12 +59,12 @@ def _advance(a: VirtualBrick, b: VirtualBrick, ms: int) -> int:
     for _ in range(ms):
         a.tick()
     ticks = []
-    real_tick = b.tick
-    b.tick = lambda: (ticks.append(1), real_tick())  # type: ignore[method-assign]
+    real_pass = b._pass
+    b._pass = lambda: (ticks.append(1), real_pass())  # type: ignore[method-assign]
     try:
         b.run_for(ms)
     finally:
-        del b.tick
+        del b._pass
     return len(ticks)
 
 
