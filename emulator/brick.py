@@ -237,7 +237,8 @@ class VirtualBrick:
         self._now_ms = now + n
 
     def start_realtime(self) -> None:
-        """Tick from a daemon thread paced to the wall clock (``time.perf_counter``)."""
+        """Pace the ticks to the wall clock (``time.perf_counter``): caught up on demand and by the process's
+        pacer thread (:class:`emulator.clock.RealTimeClock`)."""
         if self._realtime is None:
             self._realtime = RealTimeClock(self)
         self.clock = self._realtime
@@ -291,7 +292,7 @@ class VirtualBrick:
             return out
 
     def close(self) -> None:
-        """Stop the real-time thread and flush the flash."""
+        """Leave the real-time clock and flush the flash."""
         self.stop_realtime()
         with self.lock:
             self.loader.flush()

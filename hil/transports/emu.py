@@ -9,8 +9,8 @@ existing brick (not closed with the transport).
 
 On the virtual clock time moves only when the host waits: ``request`` advances the brick by the model's
 to-brick delay, lets it handle the telegram, then advances by the to-host delay; ``clock.sleep(s)`` advances it by
-``s``; ``clock.monotonic()`` is the brick's time.  On the real-time clock the brick runs on its own thread and the
-delays are real waits.
+``s``; ``clock.monotonic()`` is the brick's time.  On the real-time clock the brick is paced to the wall clock
+(``emulator.clock.RealTimeClock``) and the delays are real waits.
 """
 
 from __future__ import annotations
