@@ -177,6 +177,10 @@ def parse_address(text: str, warn: IO[str] | None = None) -> tuple[str, int]:
     return host, number
 
 
+#: nxt-server: bytes that stay an incomplete telegram this long (s) are taken as one short telegram and answered.
+NXT_SERVER_PARTIAL_S = 0.05
+
+
 def _readable(sock: socket.socket) -> bool:
     return bool(select.select([sock], [], [], 0)[0])
 
@@ -197,6 +201,7 @@ class _Client:
         self.last_due = 0.0  # keeps this client's requests and replies in order under the latency model
         self.decoder = BluetoothDecoder(MAX_BT_REQUEST, requests=True) if endpoint.framing == "bt" else None
         self.splitter = NxtServerSplitter() if endpoint.framing == "nxt" else None
+        self.partial_seq = 0  # nxt-server: bumped on every read, so a stale partial-telegram timer does nothing
 
     def read(self) -> bytes:
         if self.sock is not None:
@@ -646,6 +651,19 @@ class Server:
             self._request(client, event)
 
     def _nxt_server(self, client: _Client, data: bytes) -> None:
+        client.partial_seq += 1
+        self._nxt_server_events(client, data)
+        if client.alive and client.splitter.buffered:
+            # The dialect has no framing: a telegram cut short by its sender would otherwise swallow the start of
+            # the next request. Bytes that stay incomplete for NXT_SERVER_PARTIAL_S are one (short) telegram.
+            seq = client.partial_seq
+            self._schedule(time.monotonic() + NXT_SERVER_PARTIAL_S, lambda: self._flush_partial(client, seq))
+
+    def _flush_partial(self, client: _Client, seq: int) -> None:
+        if client.alive and client.partial_seq == seq and client.splitter.buffered:
+            self._request(client, client.splitter.flush())
+
+    def _nxt_server_events(self, client: _Client, data: bytes) -> None:
         for event in client.splitter.feed(data):
             if isinstance(event, LinkTypeQuery):
                 # nxt-server answers this itself (no brick, no link latency), but on the same stream as the

@@ -251,6 +251,11 @@ class NxtServerSplitter:
             del buf[:n]
         return out
 
+    @property
+    def buffered(self) -> int:
+        """Bytes of an incomplete telegram waiting for the rest."""
+        return len(self._buf)
+
     def flush(self) -> bytes:
         """Bytes of an incomplete telegram still waiting (e.g. to answer them as short at end of stream)."""
         rest = bytes(self._buf)

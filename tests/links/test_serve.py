@@ -379,3 +379,23 @@ def test_servers_sharing_one_loop_serve_their_own_brick_and_stop_independently()
             for b in bricks:
                 b.close()
     assert not loop.running
+
+
+def test_nxt_server_truncated_telegram_is_answered_short_and_the_next_request_normally():
+    """No framing on nxt-server: a telegram its sender cut short must not swallow the start of the next request."""
+    import socket as _socket
+
+    from emulator import VirtualBrick as _VB
+    from emulator.serve import Server as _Server
+
+    brick = _VB(seed=1)
+    with _Server(brick, nxt_server=("127.0.0.1", 0), link="none") as srv:
+        host, port = srv.address("nxt_server")
+        with _socket.create_connection((host, port), timeout=5) as s:
+            s.sendall(b"\x00\x06")  # GetOutputState without its port byte
+            short = s.recv(100)
+            s.sendall(b"\x00\x0b")  # GetBatteryLevel
+            battery = s.recv(100)
+    brick.close()
+    assert short == b"\x02\x06\xc0" + bytes(22)  # Emulator decision: short telegram → 0xC0, payload zero-filled
+    assert battery[:3] == b"\x02\x0b\x00" and len(battery) == 5
