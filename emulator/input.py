@@ -48,6 +48,8 @@ from nxt_proto.constants import INPUT_PORTS, SENSOR_MODE_MASK, SENSOR_SLOPE_MASK
 from nxt_proto.iomap import INPUT_IOMAP, INPUT_RECORD, INPUT_RECORD_SIZE, patch_records, struct_of
 from nxt_proto.status import Status
 
+from .cint import cdiv as _cdiv
+from .cint import s16 as _s16
 from .clock import IDLE_FOREVER_MS
 
 SENSOR_RESOLUTION = 1023
@@ -110,18 +112,6 @@ _PINS_BY_TYPE = {
     int(_T.HIGHSPEED): Pins(False, False, "off"),
 }
 _COLOR_PINS = Pins(True, False, "off")
-
-
-def _cdiv(a: int, b: int) -> int:
-    if b == 0:
-        return 0
-    q = (a if a >= 0 else -a) // (b if b >= 0 else -b)
-    return q if (a >= 0) == (b >= 0) else -q
-
-
-def _s16(x: int) -> int:
-    x &= 0xFFFF
-    return x - 0x10000 if x & 0x8000 else x
 
 
 def _unconnected_adc(now_ms: int) -> int:

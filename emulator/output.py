@@ -34,6 +34,10 @@ from nxt_proto.constants import OUTPUT_PORTS, OutputMode, RegulationMode, RunSta
 from nxt_proto.iomap import OUTPUT_IOMAP, OUTPUT_RECORD, OUTPUT_RECORD_SIZE, patch_records, struct_of
 from nxt_proto.status import Status
 
+from .cint import cdiv as _cdiv
+from .cint import s8 as _s8
+from .cint import s16 as _s16
+from .cint import s32 as _s32
 from .clock import IDLE_FOREVER_MS
 
 # --- firmware constants (§6) -------------------------------------------------------------------------------
@@ -70,29 +74,6 @@ _RECORD, _RECORD_FIELDS = struct_of(OUTPUT_RECORD)
 RECORD_SIZE = OUTPUT_RECORD_SIZE
 IOMAP_SIZE = OUTPUT_IOMAP.sizeof()
 _PWN_FREQ_OFFSET = OUTPUT_PORTS * RECORD_SIZE  #: PwnFreq follows the port records
-
-
-# --- C integer helpers --------------------------------------------------------------------------------------
-def _cdiv(a: int, b: int) -> int:
-    """C integer division: truncates toward zero (Python's ``//`` floors).
-
-    Division by zero yields 0 — what the ARM EABI division helper of the NXT's compiler returns; the
-    firmware divides by ``SetSpeed − TargetSpeed`` in its ramps, which can be 0 (e.g. a ramp to power 10).
-    """
-    if b == 0:
-        return 0
-    q = (a if a >= 0 else -a) // (b if b >= 0 else -b)
-    return q if (a >= 0) == (b >= 0) else -q
-
-
-def _s8(x: int) -> int:
-    x &= 0xFF
-    return x - 0x100 if x & 0x80 else x
-
-
-def _s16(x: int) -> int:
-    x &= 0xFFFF
-    return x - 0x10000 if x & 0x8000 else x
 
 
 def _bound(x: int, limit: int) -> int:
@@ -714,8 +695,3 @@ class Output:
             p.motor_rpm = rec["MotorRPM"]
         if end > _PWN_FREQ_OFFSET:
             self._pwn_freq = image[_PWN_FREQ_OFFSET]
-
-
-def _s32(x: int) -> int:
-    x &= 0xFFFFFFFF
-    return x - 0x100000000 if x & 0x80000000 else x
