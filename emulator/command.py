@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from nxt_proto import codec
-from nxt_proto.codec import REPLIES, REQUESTS, decode_request
+from nxt_proto.codec import REPLIES, REQUESTS, Reply
 from nxt_proto.commands import COMMANDS, Command
 from nxt_proto.constants import (
     BT_EXTENDED_READ_MAX,
@@ -77,7 +77,7 @@ LINK_LIMITS: dict[str, LinkLimits] = {
 LINK_LIMITS["emu"] = LINK_LIMITS["usb"]
 
 
-@dataclass
+@dataclass(slots=True)
 class Context:
     """What a handler knows about the request besides its fields."""
 
@@ -88,6 +88,9 @@ class Context:
     @property
     def limits(self) -> LinkLimits:
         return LINK_LIMITS.get(self.link, LINK_LIMITS["usb"])
+
+
+_new = tuple.__new__
 
 
 class CommandModule:
@@ -136,9 +139,10 @@ class CommandModule:
                 return None
             stats["replies_out"] += 1
             return bytes((_REPLY, op, UNDEFINED_SYSTEM if system else UNKNOWN_DIRECT))
-        cmd, handler, _req_cls, _ = entry
+        cmd, handler, req_cls, _ = entry
         try:
-            msg = decode_request(telegram).message
+            # type and opcode are checked above: decode the fields straight from the table's layout
+            msg = _new(req_cls, req_cls._layout.decode(telegram))
         except ProtocolError:
             stats["short"] += 1
             if not reply_wanted:
@@ -161,6 +165,8 @@ class CommandModule:
 
     @staticmethod
     def _reply(cmd: Command, result: Any) -> bytes:
+        if isinstance(result, Reply):
+            return result.encode(0)
         if result is None:
             return codec.error_reply(cmd, 0)
         if isinstance(result, int):
