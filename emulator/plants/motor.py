@@ -234,7 +234,58 @@ def _coast_queue(delay_s: float, dt_s: float) -> list[list]:
     return queue
 
 
-class MotorPlant:
+class BridgeDrive:
+    """The H-bridge side of a ``MotorPort``: the commanded PWM/brake, applied after the drive delay, and the
+    winding and supply currents the plant computes. Shared by every plant that owns motors."""
+
+    __slots__ = ("_pwm", "_brake", "_pending", "_delay", "_current", "_supply")
+
+    def _init_drive(self, delay_s: float) -> None:
+        self._delay = delay_s
+        self._pwm = 0
+        self._brake = False
+        self._pending: list[list] = []  # [remaining_s, pwm, brake]
+        self._current = 0.0
+        self._supply = 0.0
+
+    def drive(self, pwm_percent: int, brake: bool) -> None:
+        """Set the bridge to ``pwm_percent`` (clamped to ±100), brake or coast mode, after the drive delay."""
+        pwm = int(pwm_percent)
+        pwm = 100 if pwm > 100 else (-100 if pwm < -100 else pwm)
+        if self._delay <= 0.0:
+            self._pwm = pwm
+            self._brake = bool(brake)
+        else:
+            self._pending.append([self._delay, pwm, bool(brake)])
+
+    def _advance_pending(self, dt_s: float) -> None:
+        pending = self._pending
+        while pending and pending[0][0] <= 1e-12:
+            _, self._pwm, self._brake = pending.pop(0)
+        for cmd in pending:
+            cmd[0] -= dt_s
+
+    @property
+    def current_a(self) -> float:
+        """Average winding current over a PWM period (signed; < 0 when braking a forward-turning shaft)."""
+        return self._current
+
+    @property
+    def supply_current_a(self) -> float:
+        """Average current drawn from the battery."""
+        return self._supply
+
+    @property
+    def applied_pwm_percent(self) -> int:
+        """PWM the bridge is applying now (after the drive delay)."""
+        return self._pwm
+
+    @property
+    def applied_brake(self) -> bool:
+        return self._brake
+
+
+class MotorPlant(BridgeDrive):
     """One simulated NXT motor on an output port (implements ``MotorPort``).
 
     State is plain floats; ``step`` costs a few microseconds. Angles are in degrees at the interface and
@@ -242,8 +293,8 @@ class MotorPlant:
     """
 
     __slots__ = (
-        "params", "_rng", "_theta", "_omega", "_load", "_pwm", "_brake", "_pending", "_delay",
-        "_ext_const", "_ext_fric", "_plant_torque", "_current", "_supply", "_j", "_kv", "_be", "_fm",
+        "params", "_rng", "_theta", "_omega", "_load",
+        "_ext_const", "_ext_fric", "_plant_torque", "_j", "_kv", "_be", "_fm",
         "_kb", "_rm", "_tc", "_ts", "_bl", "_noise",
     )
 
@@ -265,30 +316,15 @@ class MotorPlant:
         self._ts = max(p.static_friction_nm, p.coulomb_friction_nm)
         self._bl = p.backlash_deg * _RAD
         self._noise = p.current_noise_std_a
-        self._delay = p.drive_delay_s
+        self._init_drive(p.drive_delay_s)
         self._theta = 0.0  # motor (encoder) angle, rad
         self._omega = 0.0  # rad/s
         self._load = 0.0  # load angle behind the backlash, rad
-        self._pwm = 0
-        self._brake = False
-        self._pending: list[list] = []  # [remaining_s, pwm, brake]
         self._ext_const = 0.0
         self._ext_fric = 0.0
         self._plant_torque = 0.0  # torque a host plant (cart) applies directly at the motor shaft
-        self._current = 0.0
-        self._supply = 0.0
 
     # --- commands -------------------------------------------------------------------------------------
-    def drive(self, pwm_percent: int, brake: bool) -> None:
-        """Set the bridge to ``pwm_percent`` (clamped to ±100), brake or coast mode, after the drive delay."""
-        pwm = int(pwm_percent)
-        pwm = 100 if pwm > 100 else (-100 if pwm < -100 else pwm)
-        if self._delay <= 0.0:
-            self._pwm = pwm
-            self._brake = bool(brake)
-        else:
-            self._pending.append([self._delay, pwm, bool(brake)])
-
     def set_external_torque(self, nm: float, kind: str = "constant") -> None:
         """Load torque on the output: ``"constant"`` (signed N·m) or ``"friction"`` (magnitude vs motion)."""
         if kind == "constant":
@@ -332,25 +368,6 @@ class MotorPlant:
     def load_angle_deg(self) -> float:
         """Angle of the load behind the gear play (lags the motor by up to ``backlash_deg``)."""
         return self._load * _DEG
-
-    @property
-    def current_a(self) -> float:
-        """Average winding current over a PWM period (signed; < 0 when braking a forward-turning shaft)."""
-        return self._current
-
-    @property
-    def supply_current_a(self) -> float:
-        """Average current drawn from the battery (on-phase only)."""
-        return self._supply
-
-    @property
-    def applied_pwm_percent(self) -> int:
-        """PWM the bridge is applying now (after the drive delay)."""
-        return self._pwm
-
-    @property
-    def applied_brake(self) -> bool:
-        return self._brake
 
     # --- integration ----------------------------------------------------------------------------------
     def step(self, dt_s: float, vbat_mv: float) -> None:
@@ -493,10 +510,3 @@ class MotorPlant:
         # a coasting bridge at rest reads exactly +0.0 A (the step writes 0.0, not -0.0)
         return self._current == 0.0 and self._supply == 0.0 and math.copysign(1.0, self._current) > 0.0 \
             and math.copysign(1.0, self._supply) > 0.0
-
-    def _advance_pending(self, dt_s: float) -> None:
-        pending = self._pending
-        while pending and pending[0][0] <= 1e-12:
-            _, self._pwm, self._brake = pending.pop(0)
-        for cmd in pending:
-            cmd[0] -= dt_s

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from emulator.plants.motor import VMAX_OFFSET_V, VMAX_SLOPE_V_PER_MV, MotorPort, vmax_v
+from emulator.plants.motor import VMAX_OFFSET_V, VMAX_SLOPE_V_PER_MV, BridgeDrive, MotorPort, vmax_v
 
 _DEG = 180.0 / math.pi
 _RAD = math.pi / 180.0
@@ -113,35 +113,15 @@ def linearise(params: NxtwayParams, vbat_mv: float | None = None) -> tuple[np.nd
     return amat, bmat, np.eye(4), np.zeros((4, 2))
 
 
-class NxtwayMotor:
+class NxtwayMotor(BridgeDrive):
     """One wheel motor of the NXTway-GS, as the output port sees it (implements ``MotorPort``)."""
 
-    __slots__ = ("_plant", "_side", "_pwm", "_brake", "_pending", "_delay", "_current", "_supply")
+    __slots__ = ("_plant", "_side")
 
     def __init__(self, plant: NxtwayPlant, side: int, delay_s: float) -> None:
         self._plant = plant
         self._side = side  # -1 left, +1 right
-        self._pwm = 0
-        self._brake = False
-        self._pending: list[list] = []
-        self._delay = delay_s
-        self._current = 0.0
-        self._supply = 0.0
-
-    def drive(self, pwm_percent: int, brake: bool) -> None:
-        pwm = int(pwm_percent)
-        pwm = 100 if pwm > 100 else (-100 if pwm < -100 else pwm)
-        if self._delay <= 0.0:
-            self._pwm, self._brake = pwm, bool(brake)
-        else:
-            self._pending.append([self._delay, pwm, bool(brake)])
-
-    def _advance_pending(self, dt_s: float) -> None:
-        pending = self._pending
-        while pending and pending[0][0] <= 1e-12:
-            _, self._pwm, self._brake = pending.pop(0)
-        for cmd in pending:
-            cmd[0] -= dt_s
+        self._init_drive(delay_s)
 
     @property
     def _wheel_rad(self) -> float:
@@ -161,22 +141,6 @@ class NxtwayMotor:
     def speed_deg_per_s(self) -> float:
         pl = self._plant
         return (pl._dtheta + self._side * pl._half_track * pl._dphi - pl._dpsi) * _DEG
-
-    @property
-    def current_a(self) -> float:
-        return self._current
-
-    @property
-    def supply_current_a(self) -> float:
-        return self._supply
-
-    @property
-    def applied_pwm_percent(self) -> int:
-        return self._pwm
-
-    @property
-    def applied_brake(self) -> bool:
-        return self._brake
 
 
 class NxtwayPlant:
