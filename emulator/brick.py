@@ -141,7 +141,7 @@ class VirtualBrick:
         """Run one request telegram (reference §1) and return the reply telegram, or None."""
         with self.lock:
             rt = self._realtime
-            if rt is not None and rt.active:
+            if rt is not None and rt.active and rt.wall() >= rt.due_at:
                 rt.catch_up()  # the telegram meets the brick where the wall clock has brought it
             now = self._now_ms
             tracer = self.tracer
@@ -162,7 +162,7 @@ class VirtualBrick:
     def now_ms(self) -> int:
         """Brick time in ms (on the real-time clock, first caught up to the wall clock)."""
         rt = self._realtime
-        if rt is not None and rt.active and not self._advancing:
+        if rt is not None and rt.active and not self._advancing and rt.wall() >= rt.due_at:
             rt.catch_up()
         return self._now_ms
 

@@ -61,6 +61,8 @@ class RealTimeClock:
     def __init__(self, brick: Tickable, max_burst: int = 200) -> None:
         self.brick = brick
         self.max_burst = max_burst
+        #: the wall clock read (``time.perf_counter``, looked up when the clock is made)
+        self.wall = time.perf_counter
         self.dropped_ms = 0
         self.active = False
         self._start = 0.0
@@ -70,6 +72,9 @@ class RealTimeClock:
         #: wall time (perf_counter) at which the pacer next catches this brick up, and whether it was busy
         self.next_at = 0.0
         self.busy = True
+        #: wall time from which the next tick is owed: before it, :meth:`catch_up` has nothing to do (the brick
+        #: checks this before calling it on every telegram)
+        self.due_at = 0.0
 
     def monotonic(self) -> float:
         return self.brick.now_ms / 1000.0
@@ -86,11 +91,12 @@ class RealTimeClock:
         if self.active:
             return
         with self.brick.lock:
-            self._start = time.perf_counter()
+            self._start = self.wall()
             self._done = 0
             self.active = True
             self.busy = True
             self.next_at = self._start
+            self.due_at = self._start + 0.001
         self._pacer = Pacer.shared()
         self._thread = self._pacer.add(self)
 
@@ -109,7 +115,7 @@ class RealTimeClock:
         with brick.lock:
             if not self.active or getattr(brick, "_advancing", False):
                 return  # stopped, or called from inside a pass (a program reading the time)
-            due = int((time.perf_counter() - self._start) * 1000.0) - self._done
+            due = int((self.wall() - self._start) * 1000.0) - self._done
             if due <= 0:
                 return
             if due > self.max_burst:
@@ -118,6 +124,7 @@ class RealTimeClock:
                 due = self.max_burst
             brick.run_for(due)
             self._done += due
+            self.due_at = self._start + (self._done + 1) / 1000.0
 
     def schedule_next(self) -> float:
         """After a catch-up: when the pacer should come back (the next ms if the brick has work, else later)."""

@@ -65,6 +65,7 @@ ROT_OV_SAMPLING = 7
 
 CUSTOM_INACTIVE, CUSTOM_9V, CUSTOM_ACTIVE = 0x00, 0x01, 0x02
 
+_INPUT_VALUES = codec.GetInputValuesReply
 _T = SensorType
 _M = SensorMode
 _COLOR_TYPES = frozenset(int(t) for t in (_T.COLORFULL, _T.COLORRED, _T.COLORGREEN, _T.COLORBLUE, _T.COLORNONE))
@@ -385,10 +386,10 @@ class Input:
         if not 0 <= port < INPUT_PORTS:
             return Status.OUT_OF_RANGE
         p = self._ports[port]
-        return codec.GetInputValuesReply(
-            port=port, valid=0 if p.invalid else 1, calibrated=0, sensor_type=p.type, sensor_mode=p.mode,
-            raw_adc=p.ad_raw, normalized=p.sensor_raw, scaled=p.sensor_value, calibrated_value=p.sensor_raw,
-        )
+        # positional, in the table's field order (a hot query): port, valid, calibrated, sensor_type, sensor_mode,
+        # raw_adc, normalized, scaled, calibrated_value
+        return _INPUT_VALUES(port, 0 if p.invalid else 1, 0, p.type, p.mode, p.ad_raw, p.sensor_raw, p.sensor_value,
+                             p.sensor_raw)
 
     def ResetInputScaledValue(self, msg, ctx):  # noqa: N802
         """SensorValue (the counters' state) to 0; raw and normalised stay (fw)."""

@@ -41,6 +41,7 @@ from .cint import s32 as _s32
 from .clock import IDLE_FOREVER_MS
 
 # --- firmware constants (§6) -------------------------------------------------------------------------------
+_OUTPUT_STATE = codec.GetOutputStateReply
 _MOTORON = int(OutputMode.MOTORON)
 _BRAKE = int(OutputMode.BRAKE)
 _REGULATED = int(OutputMode.REGULATED)
@@ -603,11 +604,11 @@ class Output:
         if not 0 <= port < OUTPUT_PORTS:
             return Status.OUT_OF_RANGE
         p = self._ports[port]
-        return codec.GetOutputStateReply(
-            port=port, power=p.speed, mode=p.mode, regulation_mode=p.reg_mode, turn_ratio=p.turn,
-            run_state=p.run_state_io, tacho_limit_deg=p.tacho_limit, tacho_count_deg=_s32(p.tacho),
-            block_tacho_count_deg=_s32(p.block), rotation_count_deg=_s32(p.rotation),
-        )
+        # positional, in the table's field order (the hot query of every control loop: half the cost of keywords):
+        # port, power, mode, regulation_mode, turn_ratio, run_state, tacho_limit, tacho_count, block_tacho_count,
+        # rotation_count
+        return _OUTPUT_STATE(port, p.speed, p.mode, p.reg_mode, p.turn, p.run_state_io, p.tacho_limit,
+                             _s32(p.tacho), _s32(p.block), _s32(p.rotation))
 
     def ResetMotorPosition(self, msg, ctx):  # noqa: N802
         """relative ≠ 0 resets BlockTachoCount, 0 RotationCount; port 0xFF (or any > 2) → 0xC0 (§2)."""

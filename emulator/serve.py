@@ -41,6 +41,7 @@ import select
 import selectors
 import signal
 import socket
+import struct
 import sys
 import threading
 import time
@@ -50,6 +51,7 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import IO, Any
 
+from nxt_proto.constants import REQUEST_TYPES
 from nxt_proto.framing import (
     MAX_BT_REQUEST,
     BluetoothDecoder,
@@ -68,6 +70,9 @@ __all__ = ["Server", "ServeLoop", "ServedProcess", "main", "parse_address", "par
 
 LOOPBACK = "127.0.0.1"
 _READ_CHUNK = 65536
+_LEN = struct.Struct("<H")
+#: a read this long or shorter may be one whole request for the direct path (longer ones: extended WRITE rules)
+_DIRECT_MAX = 2 + MAX_BT_REQUEST
 
 #: The endpoints, in the order they are started and printed.
 ENDPOINTS = ("pty", "tcp", "nxt_server")
@@ -202,6 +207,9 @@ class _Client:
         self.decoder = BluetoothDecoder(MAX_BT_REQUEST, requests=True) if endpoint.framing == "bt" else None
         self.splitter = NxtServerSplitter() if endpoint.framing == "nxt" else None
         self.partial_seq = 0  # nxt-server: bumped on every read, so a stale partial-telegram timer does nothing
+        # Bluetooth framing with no latency: a read holding exactly one whole request, with nothing owed before it,
+        # is answered at once (Server._direct) — what _frames → _request → _handle → _fill would do, minus the queue
+        self.direct = self.decoder is not None and endpoint.model is NONE
 
     def read(self) -> bytes:
         if self.sock is not None:
@@ -633,9 +641,32 @@ class Server:
                 self._drop(client)
             return
         if client.decoder is not None:
-            self._frames(client, data)
+            n = len(data)
+            if (client.direct and 4 <= n <= _DIRECT_MAX and data[0] | data[1] << 8 == n - 2
+                    and data[2] in REQUEST_TYPES and not client.slots and not client.out
+                    and not client.decoder.buffered and self._trace is None):
+                self._direct(client, data[2:])
+            else:
+                self._frames(client, data)
         else:
             self._nxt_server(client, data)
+
+    def _direct(self, client: _Client, telegram: bytes) -> None:
+        """The fast path of a served request (see ``_Client.direct``): handle it and write its reply now."""
+        reply = self.brick.handle(telegram, client.endpoint.link)
+        if not reply or not client.alive:
+            return
+        frame = _LEN.pack(len(reply)) + reply
+        try:
+            n = client.write(frame)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        except OSError:
+            self._drop(client)
+            return
+        if n < len(frame):
+            client.out += frame[n:]  # the peer is not reading: the rest waits for EVENT_WRITE
+            self._flush(client)
 
     def _frames(self, client: _Client, data: bytes) -> None:
         decoder = client.decoder

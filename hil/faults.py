@@ -37,6 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
+from nxt_proto.constants import REQUEST_TYPES
 from nxt_proto.framing import expected_reply_length
 
 from .errors import LinkError, LinkTimeout
@@ -361,7 +362,7 @@ class FaultyTransport(Transport):
             self._deliver(piece)
 
     def _deliver(self, telegram: bytes) -> None:
-        if len(telegram) < 2 or telegram[0] not in (0x00, 0x01, 0x80, 0x81):
+        if len(telegram) < 2 or telegram[0] not in REQUEST_TYPES:
             return
         self.delivered += 1
         if self.on_deliver is not None:

@@ -17,7 +17,7 @@ from typing import Any, ClassVar, NamedTuple
 import construct as cs
 
 from .commands import BY_NAME, COMMANDS, Command
-from .constants import NO_REPLY_BIT, TelegramType
+from .constants import NO_REPLY_BIT, REQUEST_TYPES, TelegramType
 from .fields import AsciiZ, FieldSpec, check_value, natural_range
 from .status import ProtocolError, error_for
 
@@ -224,9 +224,12 @@ class Reply(Message):
     __slots__ = ()
     _opcode: ClassVar[int]
 
+    _head_ok: ClassVar[bytes]
+
     def encode(self, status: int = 0) -> bytes:
         """The reply telegram ``02 op status payload`` (used by the emulator)."""
-        return self._layout.encode(bytes((TelegramType.REPLY, self._opcode, status)), self)
+        head = self._head_ok if status == 0 else bytes((TelegramType.REPLY, self._opcode, status))
+        return self._layout.encode(head, self)
 
 
 def _make(cmd: Command, kind: str) -> type[Message]:
@@ -242,6 +245,8 @@ def _make(cmd: Command, kind: str) -> type[Message]:
         ttype = TelegramType.SYSTEM if cmd.system else TelegramType.DIRECT
         ns["_head"] = bytes((ttype, cmd.opcode))
         ns["_head_no_reply"] = bytes((ttype | NO_REPLY_BIT, cmd.opcode))
+    else:
+        ns["_head_ok"] = bytes((TelegramType.REPLY, cmd.opcode, 0))
     cls_name = cmd.name if kind == "request" else cmd.name + "Reply"
     cls = type(cls_name, (base, Request if kind == "request" else Reply), ns)
     cls.__module__ = __name__
@@ -333,7 +338,7 @@ def decode_request(data: bytes) -> DecodedRequest:
     if len(data) < 2:
         raise ShortTelegramError(f"telegram of {len(data)} byte(s); a request needs at least type and opcode")
     ttype = data[0]
-    if ttype not in (0x00, 0x01, 0x80, 0x81):
+    if ttype not in REQUEST_TYPES:
         raise ProtocolError(f"byte 0 is 0x{ttype:02X}, not a request type (0x00, 0x01, 0x80, 0x81)")
     system = bool(ttype & 0x01)
     cmd = COMMANDS.get((system, data[1]))

@@ -21,6 +21,8 @@ class TelegramType(IntEnum):
 
 #: Set in byte 0 when the sender wants no reply.
 NO_REPLY_BIT = 0x80
+#: The values of byte 0 that start a request (every type but the reply 0x02).
+REQUEST_TYPES: frozenset[int] = frozenset(int(t) for t in TelegramType if t != TelegramType.REPLY)
 
 
 class OutputPort(IntEnum):

@@ -23,10 +23,13 @@ from .constants import (
     MAX_TELEGRAM_USB,
     NXT_SERVER_CLOSE,
     NXT_SERVER_LINK_QUERY,
+    REQUEST_TYPES,
 )
 from .status import FramingError
 
 _LEN = struct.Struct("<H")
+#: Bytes that may start something in the nxt-server dialect: a request, the link-type query, close.
+_SPLIT_STARTS = REQUEST_TYPES | {NXT_SERVER_LINK_QUERY, NXT_SERVER_CLOSE}
 
 #: Smallest telegram: type and opcode.
 MIN_TELEGRAM = 2
@@ -70,7 +73,7 @@ class BluetoothDecoder:
     def __init__(self, max_length: int = MAX_BT_REPLY, requests: bool = False):
         self.max_length = max_length
         self.requests = requests
-        self._first = (0x00, 0x01, 0x80, 0x81) if requests else (0x02,)
+        self._first = REQUEST_TYPES if requests else frozenset((0x02,))
         self._buf = bytearray()
         self.dropped = 0  #: bytes discarded while resynchronising
         self.errors = 0  #: framing errors skipped by :meth:`feed`
@@ -231,10 +234,10 @@ class NxtServerSplitter:
                 del buf[0]
                 out.append(CloseRequest())
                 continue
-            if lead not in (0x00, 0x01, 0x80, 0x81):
+            if lead not in REQUEST_TYPES:
                 # skip to the next plausible start
                 i = 1
-                while i < len(buf) and buf[i] not in (0x00, 0x01, 0x80, 0x81, NXT_SERVER_LINK_QUERY, NXT_SERVER_CLOSE):
+                while i < len(buf) and buf[i] not in _SPLIT_STARTS:
                     i += 1
                 out.append(Garbage(bytes(buf[:i])))
                 del buf[:i]

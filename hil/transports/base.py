@@ -26,7 +26,7 @@ import construct as cs
 
 from nxt_proto.codec import REPLIES, REQUESTS, ReadIOMap, decode_request, error_reply
 from nxt_proto.commands import COMMANDS, Command
-from nxt_proto.constants import NO_REPLY_BIT, ModuleId, TelegramType
+from nxt_proto.constants import NO_REPLY_BIT, REQUEST_TYPES, ModuleId, TelegramType
 from nxt_proto.framing import bt_frame
 from nxt_proto.status import ProtocolError
 
@@ -146,7 +146,7 @@ def _check_telegram(telegram: bytes, reply: bool) -> bytes:
     telegram = bytes(telegram)
     if len(telegram) < 2:
         raise ValueError(f"a request telegram has at least type and opcode, got {telegram.hex()!r}")
-    if telegram[0] not in (0x00, 0x01, 0x80, 0x81):
+    if telegram[0] not in REQUEST_TYPES:
         raise ValueError(f"byte 0 of {telegram.hex()!r} is 0x{telegram[0]:02X}, not a request type")
     wants = not telegram[0] & NO_REPLY_BIT
     if reply and not wants:

@@ -314,3 +314,13 @@ def test_every_scaling_path_runs_each_pass():
     devices[3].raw = 300
     bench.run(1)
     assert bench.get(3).scaled == 300
+
+
+def test_get_input_values_reply_fields_by_name():
+    # the handler builds its reply positionally (hot path): every field must land under its own name
+    inp = Input({0: Raw()})
+    p = inp._ports[0]
+    p.invalid, p.type, p.mode, p.ad_raw, p.sensor_raw, p.sensor_value = 0, REFLECTION, PCT, 1001, 502, 47
+    r = inp.GetInputValues(codec.GetInputValues(port=0), None)
+    assert r._asdict() == {"port": 0, "valid": 1, "calibrated": 0, "sensor_type": REFLECTION, "sensor_mode": PCT,
+                           "raw_adc": 1001, "normalized": 502, "scaled": 47, "calibrated_value": 502}

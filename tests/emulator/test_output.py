@@ -477,3 +477,15 @@ def test_every_pass_drives_every_motor_once():
     bench.run(5000)
     assert [len(m.drives) for m in bench.motors.values()] == [5000, 5000, 5000]
     assert all(bench.obs(p)["run_state"] == RUNNING for p in (0, 1, 2))
+
+
+def test_get_output_state_reply_fields_by_name():
+    # the handler builds its reply positionally (hot path): every field must land under its own name
+    out = Output({0: FakeMotor()})
+    p = out._ports[0]
+    p.speed, p.mode, p.reg_mode, p.turn, p.run_state_io, p.tacho_limit = -37, 5, 2, -13, 0x20, 1234
+    p.tacho, p.block, p.rotation = -111, 222, 0x80000001  # rotation wraps as the firmware's SLONG
+    r = out.GetOutputState(codec.GetOutputState(port=0), None)
+    assert r._asdict() == {"port": 0, "power": -37, "mode": 5, "regulation_mode": 2, "turn_ratio": -13,
+                           "run_state": 0x20, "tacho_limit_deg": 1234, "tacho_count_deg": -111,
+                           "block_tacho_count_deg": 222, "rotation_count_deg": -0x7FFFFFFF}
