@@ -71,6 +71,9 @@ __all__ = ["Server", "ServeLoop", "ServedProcess", "main", "parse_address", "par
 LOOPBACK = "127.0.0.1"
 _READ_CHUNK = 65536
 _LEN = struct.Struct("<H")
+#: Replies a client has not read yet, in bytes, beyond which its requests are not read either (back-pressure: a
+#: client that sends without reading fills its own socket buffers, not the emulator's memory).
+OUT_HIGH = 256 * 1024
 #: a read this long or shorter may be one whole request for the direct path (longer ones: extended WRITE rules)
 _DIRECT_MAX = 2 + MAX_BT_REQUEST
 
@@ -200,7 +203,8 @@ class _Client:
         self.peer = peer
         self.alive = True
         self.out = bytearray()
-        self.writing = False  # EVENT_WRITE is registered (output is waiting for the peer to read)
+        # the selector interest: EVENT_READ unless OUT_HIGH bytes wait for the peer, EVENT_WRITE while any wait
+        self.events = selectors.EVENT_READ
         # one slot per answer still owed, in the order the requests arrived: [payload or None until it is due]
         self.slots: deque[list] = deque()
         self.last_due = 0.0  # keeps this client's requests and replies in order under the latency model
@@ -781,10 +785,10 @@ class Server:
             del client.out[:n]
         if not client.alive or self._sel is None:
             return
-        writing = bool(client.out)
-        if writing != client.writing:  # a selector syscall only when the write interest changes
-            client.writing = writing
-            events = selectors.EVENT_READ | (selectors.EVENT_WRITE if writing else 0)
+        pending = len(client.out)
+        events = (selectors.EVENT_READ if pending < OUT_HIGH else 0) | (selectors.EVENT_WRITE if pending else 0)
+        if events != client.events:  # a selector syscall only when the interest changes
+            client.events = events
             fileobj = client.sock if client.sock is not None else client.fd
             self._sel.modify(fileobj, events, ("client", client, self))
 

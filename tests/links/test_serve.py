@@ -9,6 +9,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -29,6 +30,7 @@ from hil.errors import LinkClosed
 from hil.transports import open_transport
 from nxt_proto import codec
 from nxt_proto.commands import BY_NAME
+from nxt_proto.constants import ModuleId
 from nxt_proto.framing import bt_frame
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -399,3 +401,52 @@ def test_nxt_server_truncated_telegram_is_answered_short_and_the_next_request_no
     brick.close()
     assert short == b"\x02\x06\xc0" + bytes(22)  # Emulator decision: short telegram → 0xC0, payload zero-filled
     assert battery[:3] == b"\x02\x0b\x00" and len(battery) == 5
+
+
+def test_a_client_that_does_not_read_meets_back_pressure_and_loses_nothing(brick):
+    """Whole requests are answered on the direct path until the client stops reading; then replies queue up to
+    OUT_HIGH, the server stops reading that client, and every reply still arrives once, in order."""
+    from emulator.serve import OUT_HIGH
+
+    n = 12000
+    counts = [1 + i % 64 for i in range(n)]  # ReadIOMap replies of 10..73 bytes: the order shows in the lengths
+    frames = [bt_frame(codec.ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=c).encode()) for c in counts]
+    with Server(brick, tcp=("127.0.0.1", 0), link="none") as server:
+        sock = socket.socket()
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # fills long before the replies are all out
+        sock.connect(server.address("tcp"))
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        try:
+            client = _wait_for(lambda: server._endpoints["tcp"].client, what="the server to accept us")
+            client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)  # no kernel autotuning to absorb it
+            sent = 0
+            sock.setblocking(False)
+            while sent < n:  # one request per send, so most reads hold exactly one whole request
+                try:
+                    sock.send(frames[sent])
+                except BlockingIOError:
+                    break  # the server stopped reading us: our own send buffer is full
+                sent += 1
+            _wait_for(lambda: len(client.out) >= OUT_HIGH and not client.events & 1,
+                      what=f"back-pressure ({sent} sent, {len(client.out)} bytes queued)")
+            peak = len(client.out)
+            assert peak < OUT_HIGH + 64 * 1024  # the last read's replies at most
+            sock.setblocking(True)
+            rest = b"".join(frames[sent:])
+            writer = threading.Thread(target=sock.sendall, args=(rest,))
+            writer.start()
+            lengths = []
+            for c in counts:
+                head = _recv_exactly(sock, 2)
+                length = head[0] | head[1] << 8
+                body = _recv_exactly(sock, length)
+                lengths.append(length)
+                assert body[:3] == b"\x02\x94\x00" and codec.decode_reply(body, "ReadIOMap").count == c
+            writer.join(5)
+            assert lengths == [9 + c for c in counts]
+            sock.setblocking(False)
+            with pytest.raises(BlockingIOError):
+                sock.recv(1)  # nothing more: one reply per request
+        finally:
+            sock.close()
+    assert server.errors == 0
