@@ -102,6 +102,44 @@ class RawStream:
             os.close(self.fd)
 
 
+def pin(pids: list[int], cpus: set[int]) -> None:
+    """Set the CPU affinity of every thread of each process in ``pids`` (0 = this process) to ``cpus``."""
+    for pid in pids:
+        pid = pid or os.getpid()
+        for task in os.listdir(f"/proc/{pid}/task"):
+            try:
+                os.sched_setaffinity(int(task), cpus)
+            except ProcessLookupError:  # a thread that just ended
+                pass
+
+
+_SPIN = "import os\nos.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))\nwhile True:\n    pass\n"
+
+
+class KeepAwake:
+    """One SCHED_IDLE spinner per CPU while in the ``with`` block: the vCPUs never halt, so a wake-up is not also a
+    VM exit, and the spinners take no time from anything else (SCHED_IDLE runs only on an otherwise idle CPU and is
+    preempted at once)."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled and hasattr(os, "SCHED_IDLE")
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> KeepAwake:
+        if self.enabled:
+            for cpu in sorted(os.sched_getaffinity(0)):
+                proc = subprocess.Popen([sys.executable, "-c", _SPIN])
+                os.sched_setaffinity(proc.pid, {cpu})
+                self.procs.append(proc)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for proc in self.procs:
+            proc.kill()
+            proc.wait()
+        self.procs.clear()
+
+
 def percentile(values: list[float], q: float) -> float:
     s = sorted(values)
     return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]
