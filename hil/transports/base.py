@@ -379,9 +379,16 @@ class SocketStreamMixin:
     """``_raw_read`` / ``_raw_write`` / ``_close`` over a connected stream socket (TCP, RFCOMM)."""
 
     _sock = None
+    #: how long a write may wait for a peer that does not read (the drain before it left the socket non-blocking)
+    write_timeout_s = 5.0
 
     def _raw_write(self, data: bytes) -> None:
-        self._sock.sendall(data)
+        self._sock.settimeout(self.write_timeout_s)
+        try:
+            self._sock.sendall(data)
+        except TimeoutError:
+            raise LinkClosed(f"{self.url}: the peer has not taken the request for {self.write_timeout_s:g} s",
+                             self.url) from None
 
     def _raw_read(self, timeout_s: float) -> bytes:
 

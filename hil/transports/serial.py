@@ -7,6 +7,8 @@ on (the RFCOMM link ignores it).
 
 from __future__ import annotations
 
+import select
+
 import serial as pyserial
 
 from ..errors import DeviceNotFound, LinkClosed
@@ -31,19 +33,36 @@ class SerialTransport(FramedStreamTransport):
             raise DeviceNotFound(
                 f"{url}: cannot open {self.path}: {exc} (paired and bound? on Linux `sudo rfcomm bind 0 "
                 "<address>` creates /dev/rfcomm0; the emulator prints its pty path)", url) from exc
+        # The port stays non-blocking (timeout 0): setting pyserial's timeout reconfigures the port (tcsetattr) each
+        # time, so where the port has a file descriptor the wait for a reply is a select() on it.
+        try:
+            self._fd: int | None = self._port.fileno()
+        except Exception:  # noqa: BLE001 — Windows, URL handlers (loop://, rfc2217://): pyserial waits instead
+            self._fd = None
 
     def _raw_write(self, data: bytes) -> None:
         try:
-            self._port.write(data)
-            self._port.flush()
+            self._port.write(data)  # blocks until the kernel has it; no tcdrain: the reply is the acknowledgement
         except pyserial.SerialException as exc:
             raise LinkClosed(f"{self.url}: write failed: {exc}", self.url) from exc
 
     def _raw_read(self, timeout_s: float) -> bytes:
         port = self._port
         try:
-            port.timeout = max(0.0, timeout_s)
-            return port.read(max(1, port.in_waiting))
+            waiting = port.in_waiting
+            if not waiting:
+                if timeout_s <= 0:
+                    return b""
+                if self._fd is None:
+                    port.timeout = timeout_s
+                    try:
+                        return port.read(max(1, port.in_waiting))
+                    finally:
+                        port.timeout = 0
+                if not select.select([self._fd], [], [], timeout_s)[0]:
+                    return b""
+                waiting = port.in_waiting  # 0 after a readable select: the device went away (pyserial raises)
+            return port.read(max(1, waiting))
         except pyserial.SerialException as exc:
             # pyserial's "device reports readiness to read but returned no data": the device went away
             raise LinkClosed(f"{self.url}: read failed: {exc}", self.url) from exc

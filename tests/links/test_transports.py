@@ -133,3 +133,31 @@ def test_concurrent_callers_are_serialised(transport):
     for th in threads:
         th.join(30)
     assert not errors
+
+
+def test_a_peer_that_never_reads_fails_the_write_clearly():
+    """The drain before each request leaves the socket non-blocking; a full send buffer must wait, and a peer that
+    does not read for ``write_timeout_s`` fails the link with a message that says so (not EAGAIN)."""
+    import socket
+
+    from hil.transports import open_transport
+
+    listener = socket.create_server(("127.0.0.1", 0))
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # the accepted peer's window: no room to hide
+    try:
+        t = open_transport(f"tcp://127.0.0.1:{listener.getsockname()[1]}")
+        peer, _ = listener.accept()  # accepted, never read
+        try:
+            t.write_timeout_s = 0.2
+            t._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+            telegram = codec.MessageWrite(inbox=0, message=b"x" * 57 + b"\0").encode(reply=False)
+            start = time.monotonic()
+            with pytest.raises(LinkClosed, match="has not taken the request for 0.2 s"):
+                for _ in range(20_000):
+                    t.send(telegram)
+            assert time.monotonic() - start < 5.0
+        finally:
+            t.close()
+            peer.close()
+    finally:
+        listener.close()
