@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import os
 import re
+import select
+import selectors
 import signal
 import socket
 import subprocess
@@ -405,8 +407,9 @@ def test_nxt_server_truncated_telegram_is_answered_short_and_the_next_request_no
 
 def test_a_client_that_does_not_read_meets_back_pressure_and_loses_nothing(brick):
     """Whole requests are answered on the direct path until the client stops reading; then replies queue up to
-    OUT_HIGH, the server stops reading that client, and every reply still arrives once, in order."""
-    from emulator.serve import OUT_HIGH
+    OUT_HIGH, the server stops reading that client, and every reply still arrives once, in order (the queue never
+    holds more than OUT_HIGH plus the replies to one read)."""
+    from emulator.serve import _READ_CHUNK, OUT_HIGH
 
     n = 12000
     counts = [1 + i % 64 for i in range(n)]  # ReadIOMap replies of 10..73 bytes: the order shows in the lengths
@@ -421,16 +424,25 @@ def test_a_client_that_does_not_read_meets_back_pressure_and_loses_nothing(brick
             client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)  # no kernel autotuning to absorb it
             sent = 0
             sock.setblocking(False)
-            while sent < n:  # one request per send, so most reads hold exactly one whole request
+            deadline = time.monotonic() + 20
+            # one request per send, so most reads hold exactly one whole request; until the server stops reading us
+            while sent < n and client.events & selectors.EVENT_READ:
+                assert time.monotonic() < deadline, f"no back-pressure after {sent} requests"
+                if not select.select([], [sock], [], 0.05)[1]:
+                    continue  # our send buffer is full for now: look again whether the server stopped reading
                 try:
                     sock.send(frames[sent])
+                    sent += 1
                 except BlockingIOError:
-                    break  # the server stopped reading us: our own send buffer is full
-                sent += 1
+                    pass
+            # (a loaded server may leave every request in its socket's receive buffer first; the replies are still
+            # more than OUT_HIGH, so it stops reading us before it has answered them all)
             _wait_for(lambda: len(client.out) >= OUT_HIGH and not client.events & 1,
                       what=f"back-pressure ({sent} sent, {len(client.out)} bytes queued)")
             peak = len(client.out)
-            assert peak < OUT_HIGH + 64 * 1024  # the last read's replies at most
+            # beyond OUT_HIGH: at most the replies to the requests of one read
+            one_read = _READ_CHUNK // min(map(len, frames)) * (2 + 9 + max(counts))
+            assert peak < OUT_HIGH + one_read
             sock.setblocking(True)
             rest = b"".join(frames[sent:])
             writer = threading.Thread(target=sock.sendall, args=(rest,))
