@@ -9,7 +9,8 @@ angle, distance) it takes a *source*: a number (constant), a callable ``f(t_s) -
 in seconds, or a zero-argument callable ``f() -> value`` (e.g. reading plant state). :func:`make_device` also
 accepts a plant signal name (a key of ``world.observe()``, e.g. ``"m0_angle_deg"``); motor keys
 ``m<port>_<attr>`` read the motor attribute directly, plant keys ``p<i>_<key>`` call only that plant's
-``observe()``, any other key calls ``world.observe()`` at every reading.
+``observe()`` (or read the plant's property ``<key>`` when observe() has no such key, e.g. the cart's
+``p0_sensor_angle_deg``), any other key calls ``world.observe()`` at every reading.
 """
 
 from __future__ import annotations
@@ -214,17 +215,27 @@ class AngleDevice:
     (< 450), L1 = 560 (450–675), L2 = 790 (675–910), L3 = 980 (≥ 910). Transitions are instantaneous (the
     real sensor's output slews through intermediate levels; the firmware's slow-speed oversampling guards
     against that and still runs on these clean levels).
+
+    ``gear``: the sensor's shaft turns ``gear`` times the source angle (a step-up gear train between what is
+    measured and the sensor: 45 turns 22.5° steps into 0.5° at the load; negative reverses the direction).
     """
 
     LEVELS = (330, 560, 790, 980)
     SEQUENCE = (0, 1, 3, 2)  # level index by step k mod 4
     DEG_PER_STEP = 22.5
 
-    def __init__(self, angle_deg: Any = 0.0) -> None:
+    def __init__(self, angle_deg: Any = 0.0, gear: float = 1.0) -> None:
+        try:
+            g = float(gear)
+        except (TypeError, ValueError):
+            raise ValueError(f"angle sensor: gear must be a number, got {gear!r}") from None
+        if not math.isfinite(g) or g == 0.0:
+            raise ValueError(f"angle sensor: gear must be a finite non-zero ratio, got {gear!r}")
+        self.gear = g
         self._angle = as_source(angle_deg)
 
     def raw_adc(self, now_ms: int) -> int:
-        k = math.floor(float(self._angle(now_ms / 1000.0)) / self.DEG_PER_STEP)
+        k = math.floor(self.gear * float(self._angle(now_ms / 1000.0)) / self.DEG_PER_STEP)
         return self.LEVELS[self.SEQUENCE[k % 4]]
 
 
@@ -320,9 +331,14 @@ def resolve_signal(world: Any, name: str) -> Callable[[], float]:
     if name.startswith("p") and "_" in name and name[1:name.index("_")].isdigit():
         idx = int(name[1:name.index("_")])
         key = name[name.index("_") + 1:]
-        obs = getattr(plants[idx], "observe", None) if idx < len(plants) else None
+        plant = plants[idx] if idx < len(plants) else None
+        obs = getattr(plant, "observe", None)
         if obs is not None and key in obs():
             return lambda: float(obs()[key])  # only that plant's observe(), not the whole world's
+        if plant is not None and isinstance(getattr(type(plant), key, None), property):
+            # a measured signal the plant has but does not log (e.g. the cart's sensor_angle_deg, with its zero
+            # offset and noise): read the property itself, so observe() stays what it was
+            return lambda: float(getattr(plant, key))
     keys = world.observe()
     if name not in keys:
         raise ValueError(f"sensor source {name!r} is not a plant signal; world.observe() has: {', '.join(keys)}")

@@ -85,32 +85,19 @@ DEFAULTS: dict[str, Any] = {
 
 
 # -- the emulated rig -----------------------------------------------------------------------------------------
-class GearedSensorShaft:
-    """The angle-sensor shaft behind a ``gear``:1 step-up: ``gear`` × the angle the pendulum's sensor sees."""
-
-    def __init__(self, gear: float) -> None:
-        self.gear = float(gear)
-        self.plant = None
-
-    def __call__(self) -> float:
-        return self.gear * self.plant.sensor_angle_deg if self.plant is not None else 0.0
-
-
 def cart_brick(o: dict[str, Any]):
     """A VirtualBrick with the cart on A and the geared rotation sensor on S1."""
     from emulator import VirtualBrick
     from emulator.config import BrickConfig, PortConfig
 
-    shaft = GearedSensorShaft(o["gear"])
     params = {"pendulum_length_m": float(o["pendulum_length_m"]), "damping_ratio": float(o["damping_ratio"]),
               "sensor_zero_offset_deg": float(o["sensor_zero_offset_deg"]),
               "balance_offset_deg": float(o["balance_offset_deg"]), "motor_port": CART_PORT}
-    config = BrickConfig(name="Cart", plant="cart", plant_params=params, motors={1: PortConfig("none"),
-                         2: PortConfig("none")}, sensors={1: PortConfig("angle", {"angle_deg": shaft})},
-                         sleep_minutes=0)
-    vb = VirtualBrick(config, seed=int(o["seed"] or 0))
-    shaft.plant = vb.world.plant
-    return vb
+    # the pivot's sensor angle (zero offset, noise) geared up gear:1 onto the rotation sensor's shaft
+    sensor = PortConfig("angle", {"angle_deg": "p0_sensor_angle_deg", "gear": float(o["gear"])})
+    config = BrickConfig(name="Cart", plant="cart", plant_params=params,
+                         motors={1: PortConfig("none"), 2: PortConfig("none")}, sensors={1: sensor}, sleep_minutes=0)
+    return VirtualBrick(config, seed=int(o["seed"] or 0))
 
 
 def open_rig(brick_url: str, o: dict[str, Any]) -> Brick:

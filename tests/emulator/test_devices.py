@@ -78,6 +78,23 @@ def test_angle_levels_cycle_in_quadrature_order():
     assert seq[:4] == [330, 560, 980, 790] and seq[4:] == seq[:4]
 
 
+def test_angle_gear_steps_up_the_shaft():
+    angle = [0.0]
+    plain, geared = AngleDevice(lambda: angle[0]), AngleDevice(lambda: angle[0], gear=45)
+    seq_plain, seq_geared = [], []
+    for k in range(8):  # 0.5° at the load is one 22.5° step on a 45:1 shaft
+        angle[0] = k * 0.5 + 0.01
+        seq_plain.append(plain.raw_adc(0))
+        seq_geared.append(geared.raw_adc(0))
+    assert seq_geared[:4] == [330, 560, 980, 790] and seq_geared[4:] == seq_geared[:4]
+    assert set(seq_plain) == {330}
+    angle[0] = -0.51
+    assert AngleDevice(lambda: angle[0], gear=-45).raw_adc(0) == 560  # reversed: one step forward
+    for bad in (0, float("nan"), "fast", None):
+        with pytest.raises(ValueError, match="angle sensor: gear"):
+            AngleDevice(0.0, gear=bad)
+
+
 def test_ultrasonic_registers_and_modes():
     d = [42.4]
     us = UltrasonicSensor(distance_cm=lambda: d[0])

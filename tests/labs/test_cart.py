@@ -1,6 +1,7 @@
 """Pendulum on a cart: identification, the designs, and the lab's sway reduction over the wire."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,6 +47,19 @@ def test_angle_weight_damps_the_pendulum_mode():
 def test_residual_sway_window():
     t = np.linspace(0, 4, 401)
     assert residual_sway_deg(t, 10 * np.exp(-t) * np.cos(6 * t), 3.0) < 0.6
+
+
+def test_the_example_toml_is_the_labs_rig(tmp_path):
+    """examples/cart.toml builds the same rig as the lab on plain emu:// (the 45:1 geared rotation sensor), so the
+    lab through ``emu://?config=examples/cart.toml`` identifies the same pendulum to the digit."""
+    toml = Path(__file__).resolve().parents[2] / "examples" / "cart.toml"
+    short = {"move_s": 3.0, "swing_s": 3.0}
+    plain = cart.run("emu://", tmp_path / "plain", **short)
+    configured = cart.run(f"emu://?config={toml}", tmp_path / "toml", **short)
+    assert configured["identification"] == plain["identification"]
+    assert configured["residual_sway_deg"] == plain["residual_sway_deg"]
+    assert plain["identification"]["omega0_rad_per_s"] == pytest.approx(plain["plant"]["omega0_rad_per_s"],
+                                                                         rel=0.01)
 
 
 def test_lab_measures_a_sway_reduction(tmp_path):
