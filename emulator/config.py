@@ -104,8 +104,9 @@ class BrickConfig:
     #: keyword arguments of emulator.plants.BatteryParams
     battery: dict[str, Any] = field(default_factory=dict)
     events: list[TorqueEvent] = field(default_factory=list)
-    #: emulator.linkmodel name: "none", "usb" or "bluetooth"
-    link: str = "none"
+    #: emulator.linkmodel name: "none", "usb" or "bluetooth"; None = not set (emu:// then uses "none", ``nxt-hil
+    #: emulate`` each endpoint's default); an ``emu://?link=`` / ``--link`` given explicitly wins over it
+    link: str | None = None
     #: directory persisting the flash (None = memory only)
     flash_dir: str | None = None
     #: file name → built-in program name ("echo", "datalogger") or "package.module:factory"
@@ -145,7 +146,7 @@ class BrickConfig:
                 raise ConfigError(f"events[{i}].until_s={ev.until_s}: ends before t_s={ev.t_s}")
             if ev.kind not in ("friction", "constant"):
                 raise ConfigError(f"events[{i}].kind={ev.kind!r}: 'friction' or 'constant'")
-        if self.link not in ("none", "usb", "bluetooth"):
+        if self.link is not None and self.link not in ("none", "usb", "bluetooth"):
             raise ConfigError(f"link={self.link!r}: one of none, usb, bluetooth")
         if not isinstance(self.sleep_minutes, int) or self.sleep_minutes < 0:
             raise ConfigError(f"sleep_minutes={self.sleep_minutes!r}: a whole number of minutes ≥ 0")

@@ -843,17 +843,6 @@ def _write_ready(path: str, endpoints: dict[str, Any]) -> None:
     os.replace(tmp, path)  # readers see the whole file or none
 
 
-def _config_link(path: str) -> str | None:
-    """The ``link`` a TOML configuration sets explicitly (BrickConfig cannot tell an explicit "none" from its
-    default, so the file is asked)."""
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
-    value = tomllib.loads(Path(path).read_text(encoding="utf-8")).get("link")
-    return None if value is None else str(value)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -877,9 +866,8 @@ def main(argv: list[str] | None = None) -> int:
         config.flash_dir = args.flash
     # precedence: ENDPOINT=MODEL on the command line > MODEL on the command line > the config's link > the wire's
     link: dict[str, str] = {}
-    configured = _config_link(args.config) if args.config else None
-    if configured is not None:
-        link["*"] = configured
+    if config.link is not None:
+        link["*"] = config.link
     try:
         link.update(merge_links(args.link))
         models = resolve_links(link)

@@ -2,7 +2,8 @@
 reply bytes out) but without a wire.
 
 Query parameters (keywords of the same name override them): ``config`` (a brick TOML file), ``seed`` (int),
-``link`` (``none`` | ``usb`` | ``bluetooth``: the latency model, and what the brick is told the link is) and
+``link`` (``none`` | ``usb`` | ``bluetooth``: the latency model, and what the brick is told the link is; default:
+the brick configuration's ``link``, else ``none``) and
 ``clock`` (``virtual`` | ``realtime``); any other key, a seed that is no integer or a missing config file is refused
 with a :class:`~hil.errors.LinkError` naming it (:func:`parse_url`).  ``open_transport("emu://", brick=b)`` uses an
 existing brick (not closed with the transport).
@@ -61,7 +62,8 @@ _CLOCKS = ("virtual", "realtime")
 
 
 def parse_url(url: str) -> dict[str, object]:
-    """The checked query of an ``emu://`` URL: ``{"config": str|None, "seed": int, "link": str, "clock": str}``.
+    """The checked query of an ``emu://`` URL: ``{"config": str|None, "seed": int, "link": str|None, "clock": str}``
+    (``link`` None when the URL sets none).
 
     Raises :class:`~hil.errors.LinkError` naming the URL and the parameter: unknown keys (listing the known ones),
     a seed that is no integer, an unknown link model or clock, a config file that does not exist.
@@ -79,8 +81,8 @@ def parse_url(url: str) -> dict[str, object]:
         seed = int(params.get("seed", "0"))
     except ValueError:
         raise LinkError(f"{url!r}: seed={params['seed']!r} is not an integer", url) from None
-    link = params.get("link", "none")
-    if link not in LINK_MODELS:
+    link = params.get("link")  # None: the brick configuration's link, else "none"
+    if link is not None and link not in LINK_MODELS:
         raise LinkError(f"{url!r}: link={link!r}; expected one of {', '.join(LINK_MODELS)}", url)
     clock = params.get("clock", "virtual")
     if clock not in _CLOCKS:
@@ -101,17 +103,18 @@ class EmuTransport(Transport):
                  link: str | None = None, clock: str | None = None):
         super().__init__(url)
         params = parse_url(url)
-        model_name = link or params["link"]
         clock_name = clock or params["clock"]
         if clock_name not in _CLOCKS:
             raise LinkError(f"{url!r}: clock={clock_name!r}; expected {' or '.join(_CLOCKS)}", url)
-        self.model = get_link_model(model_name)
-        self.link = "emu" if self.model.name == "none" else self.model.name
-        self.max_read, self.max_write = BLUETOOTH_LIMITS if self.link == "bluetooth" else USB_LIMITS
         self._owned = brick is None
         if brick is None:
             brick = _make_brick(config or params["config"], int(seed if seed is not None else params["seed"]))
         self.brick = brick
+        # the latency model: the argument, else the URL's link=, else the brick configuration's link, else none
+        configured = getattr(getattr(brick, "config", None), "link", None)
+        self.model = get_link_model(link or params["link"] or configured or "none")
+        self.link = "emu" if self.model.name == "none" else self.model.name
+        self.max_read, self.max_write = BLUETOOTH_LIMITS if self.link == "bluetooth" else USB_LIMITS
         self.realtime = clock_name == "realtime"
         self._started_realtime = False
         if self.realtime:

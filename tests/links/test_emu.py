@@ -59,6 +59,23 @@ def test_query_parameters_make_the_brick(tmp_path):
         assert codec.decode_reply(t.request(b"\x01\x9b"), "GetDeviceInfo").name == "Robby"
 
 
+def test_the_configured_link_applies_unless_the_url_or_argument_says_otherwise(tmp_path):
+    config = tmp_path / "brick.toml"
+    config.write_text('link = "usb"\n')
+    with open_transport(f"emu://?config={config}") as t:
+        assert t.link == "usb" and t.model.name == "usb"
+        t0 = t.clock.monotonic()
+        t.request(b"\x01\x88")
+        assert (t.clock.monotonic() - t0) * 1000 > 2.0  # the usb model's latency is spent
+    with open_transport(f"emu://?config={config}&link=none") as t:
+        assert t.link == "emu" and t.model.name == "none"
+    with open_transport(f"emu://?config={config}", link="bluetooth") as t:
+        assert t.link == "bluetooth"
+    config.write_text('name = "NoLink"\n')
+    with open_transport(f"emu://?config={config}") as t:
+        assert t.link == "emu"  # nothing set anywhere: no latency
+
+
 def test_realtime_clock(brick):
     with open_transport("emu://?clock=realtime&link=usb", brick=brick) as t:
         assert brick.realtime
