@@ -65,8 +65,8 @@ from nxt_proto.status import FramingError
 
 from .linkmodel import NONE, LinkModel, get_link_model
 
-__all__ = ["Server", "ServeLoop", "ServedProcess", "main", "parse_address", "parse_link", "resolve_links", "LOOPBACK",
-           "ENDPOINTS", "DEFAULT_LINKS"]
+__all__ = ["Server", "ServeLoop", "ServedProcess", "main", "parse_address", "parse_link", "resolve_links",
+           "write_ready", "LOOPBACK", "ENDPOINTS", "DEFAULT_LINKS"]
 
 LOOPBACK = "127.0.0.1"
 _READ_CHUNK = 65536
@@ -738,7 +738,12 @@ class Server:
     def _handle(self, client: _Client, telegram: bytes, slot: list) -> None:
         if self._trace is not None:
             self._record("in", client.endpoint.name, telegram)
-        reply = self.brick.handle(telegram, client.endpoint.link)
+        try:
+            reply = self.brick.handle(telegram, client.endpoint.link)
+        except Exception as exc:  # a brick that raises (a relay, a test double) must not leave the slot owed
+            self.errors += 1
+            self._note(f"brick.handle raised {type(exc).__name__}: {exc}")
+            reply = None
         if not reply or not client.alive:
             self._fill(client, slot, b"")  # nothing to send: later answers may go
             return
@@ -836,7 +841,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _write_ready(path: str, endpoints: dict[str, Any]) -> None:
+def write_ready(path: str, endpoints: dict[str, Any]) -> None:
+    """Write the ready file (``--ready-file``): the endpoints as JSON, atomically."""
     tmp = f"{path}.tmp{os.getpid()}"
     with open(tmp, "w", encoding="utf-8") as f:
         json.dump(endpoints, f)
@@ -886,7 +892,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, where in server.endpoints.items():
             print(f"nxt-hil emulate: {name} {where} (link model {server.link_models[name]})", file=sys.stderr)
         if args.ready_file:
-            _write_ready(args.ready_file, server.endpoints)
+            write_ready(args.ready_file, server.endpoints)
         while not stop.wait(0.5):
             pass
     finally:

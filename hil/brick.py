@@ -33,6 +33,8 @@ from nxt_proto.constants import (
     RunState,
 )
 
+_SET_OUTPUT_STATE = BY_NAME["SetOutputState"]
+
 __all__ = [
     "Brick", "DeviceInfo", "FirmwareVersion", "connect", "install_signal_handlers", "port_number",
     "COMMAND_METHODS",
@@ -149,6 +151,22 @@ class Brick:
         if not reply:
             return None
         return codec.decode_reply(data, cmd)
+
+    def relay(self, telegram: bytes, timeout_s: float | None = None) -> bytes | None:
+        """Send a request telegram built elsewhere (a proxy relaying a client's bytes) and return the reply telegram,
+        or None for a no-reply type.  A SetOutputState that starts a port is remembered for the safety stop, as
+        :meth:`call` does; a status in the reply is returned, not raised (the bytes are the client's business)."""
+        telegram = bytes(telegram)
+        wanted = codec.reply_wanted(telegram)
+        with self._lock:
+            if self._closed:
+                raise RuntimeError(f"relay: the brick session on {self.url} is closed")
+            if len(telegram) >= 2 and telegram[1] == _SET_OUTPUT_STATE.opcode and not telegram[0] & 0x01:
+                try:
+                    self._note_started(codec.decode_request(telegram).message._asdict())
+                except ValueError:
+                    pass  # a short SetOutputState: the brick answers it with an error and starts nothing
+            return self._transact(telegram, wanted, timeout_s)
 
     def _note_started(self, fields: dict[str, Any]) -> None:
         # Remembered *before* sending: the brick acts on a telegram whose reply is then lost (a time-out) or whose

@@ -365,16 +365,25 @@ def _scripted_session(b) -> None:
 
 
 def _trace_args(p: argparse.ArgumentParser) -> None:
-    sub = p.add_subparsers(dest="trace_cmd", metavar="record|replay")
+    sub = p.add_subparsers(dest="trace_cmd", metavar="record|proxy|replay")
     sub.required = True
     rec = sub.add_parser("record", help="run a scripted session and write its telegrams as JSON lines")
     rec.add_argument("out", help="output .jsonl file ('-' = stdout)")
+    prx = sub.add_parser("proxy", help="relay any client's requests to --brick and record them (until Ctrl-C)",
+                         description="Serve the emulator's endpoints, relay every request to --brick, write every "
+                                     "telegram to OUT as `trace record` does. Default endpoint: --pty.")
+    prx.add_argument("out", help="output .jsonl file")
+    prx.add_argument("--pty", action="store_true", help="a pseudo-terminal with Bluetooth framing (serial://)")
+    prx.add_argument("--tcp", metavar="HOST:PORT", help="Bluetooth framing over TCP (tcp://); :0 picks a port")
+    prx.add_argument("--nxt-server", metavar="HOST:PORT", help="nxt-python's socket dialect (nxt-server://)")
+    prx.add_argument("--ready-file", help="write the endpoints as JSON here once they listen")
+    prx.add_argument("--timeout", type=float, default=1.0, help="seconds to wait for the brick's reply (1.0)")
     rep = sub.add_parser("replay", help="send a recorded trace's requests to --brick and compare the replies")
     rep.add_argument("trace", help="a .jsonl trace from `trace record`")
     rep.add_argument("--ignore", default="", help="comma-separated reply fields not to compare (e.g. voltage_mv)")
     rep.add_argument("--no-timing", action="store_true", help="send as fast as possible instead of at the "
                                                              "recorded times")
-    for q in (rec, rep):
+    for q in (rec, prx, rep):
         q.add_argument("--brick", default=argparse.SUPPRESS, help="brick URL")
 
 
@@ -398,6 +407,10 @@ def _reply_fields(data: bytes) -> tuple[int, dict[str, Any]] | None:
     return data[2], ({} if msg is None else msg._asdict())
 
 
+#: `nxt-hil emulate --trace` writes "in"/"out" (seen from the brick); `trace record`/`proxy` "tx"/"rx" (the host)
+_DIRECTIONS = {"in": "tx", "out": "rx"}
+
+
 def _load_trace(path: str) -> list[dict[str, Any]]:
     try:
         with open(path) as fh:
@@ -410,9 +423,12 @@ def _load_trace(path: str) -> list[dict[str, Any]]:
             continue
         try:
             rec = json.loads(line)
-            rec["data"] = bytes.fromhex(rec["hex"])
+            if rec.get("dir") == "note":  # a remark of `trace proxy`, no telegram
+                continue
+            rec["dir"] = _DIRECTIONS.get(rec["dir"], rec["dir"])
             if rec["dir"] not in ("tx", "rx"):
                 raise ValueError(f"dir {rec['dir']!r}")
+            rec["data"] = bytes.fromhex(rec["hex"])
             rec["t_ms"] = float(rec.get("t_ms", 0.0))
         except (ValueError, KeyError, TypeError) as exc:
             raise CliError(f"{path}:{i}: not a trace record {{\"t_ms\", \"dir\", \"hex\"}}: {exc}") from None
@@ -438,6 +454,9 @@ def _trace(args: argparse.Namespace) -> int:
                 fh.write(text)
             _out(f"recorded {sum(r['dir'] == 'tx' for r in rec.records)} requests to {args.out}")
         return 0
+
+    if args.trace_cmd == "proxy":
+        return _trace_proxy(args)
 
     records = _load_trace(args.trace)
     ignore = {f.strip() for f in args.ignore.split(",") if f.strip()}
@@ -478,6 +497,53 @@ def _trace(args: argparse.Namespace) -> int:
         transport.close()
     _out(f"replayed {sent} requests: {same} replies identical, {differ} differ")
     return 1 if differ else 0
+
+
+def _trace_proxy(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from emulator.serve import parse_address, write_ready
+
+    from .proxy import Proxy
+
+    if not args.timeout > 0:
+        raise CliError(f"trace proxy: --timeout must be > 0 s, got {args.timeout:g}")
+    try:
+        tcp = parse_address(args.tcp, sys.stderr) if args.tcp else None
+        nxt = parse_address(args.nxt_server, sys.stderr) if args.nxt_server else None
+    except ValueError as exc:
+        raise CliError(f"trace proxy: {exc}") from None
+    _check_url(args.brick)
+    try:
+        proxy = Proxy(args.brick, args.out, pty=args.pty or not (tcp or nxt), tcp=tcp, nxt_server=nxt,
+                      timeout_s=args.timeout)
+    except OSError as exc:
+        raise CliError(f"trace proxy: {exc}") from None
+    try:
+        for name, where in proxy.endpoints.items():
+            print(f"nxt-hil trace proxy: {name} {where} -> {args.brick}", file=sys.stderr)
+        if args.ready_file:
+            write_ready(args.ready_file, proxy.endpoints)
+        done = threading.Event()
+        previous = {}
+        if threading.current_thread() is threading.main_thread():  # Ctrl-C and SIGTERM are the normal stop
+            previous = {sig: signal.signal(sig, lambda signum, frame: done.set())
+                        for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            while not done.wait(0.2) and proxy.relay.failed is None:
+                pass
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    finally:
+        proxy.close()
+        print(f"nxt-hil trace proxy: recorded {proxy.counts['tx']} requests and {proxy.counts['rx']} replies to "
+              f"{args.out}", file=sys.stderr)
+    if proxy.relay.failed is not None:
+        print(f"nxt-hil: trace proxy: {proxy.relay.failed}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _compare(expected: bytes | None, got: bytes | None, ignore: set[str]) -> list[str]:
