@@ -150,6 +150,9 @@ def test_nxt_python_through_the_proxy(tmp_path, backend):
             b.play_tone(440, 10)
         finally:
             b.close()
+        deadline = time.monotonic() + 5  # the no-reply tone may still be in the pty when the client returns
+        while proxy.relay.requests < 3 and time.monotonic() < deadline:
+            time.sleep(0.005)
     assert name == "NXT"
     recs = _records(out)
     # nxt-python plays tones without a reply (0x80)
