@@ -10,6 +10,9 @@ with z = ∫(θ − θref) dt, the LQR servo of weights Q = diag(1, 6·10⁵, 1,
 so the gains are the 4 + 1 numbers of the original: u = vl = vr = −k_f·(x − x_ref) − k_i·z. The original then
 multiplies the θ̇ gain by 0.85 "to calm the robot"; both sets are reported. Yaw is held separately by a
 proportional term on the wheel-angle difference.
+
+Those gains are continuous-time; :func:`design_nxtway_dlqr` designs for the period (and command delay) a PC loop
+actually runs at, expressed in the estimator's own signals — see its docstring for why that matters at 10 ms.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 
 __all__ = [
     "Gains", "design_nxtway_lqr", "NxtwayController", "vmax_v", "Q_NXTWAY", "R_NXTWAY", "THETA_DOT_SCALE",
-    "closed_loop_poles",
+    "closed_loop_poles", "DiscreteGains", "design_nxtway_dlqr", "estimator_loop_poles",
 ]
 
 #: LQR weights of the original design on [θ, ψ, θ̇, ψ̇, ∫θ error] and [vl, vr] (models.md §2).
@@ -100,6 +103,230 @@ def closed_loop_poles(gains: Gains, scaled: bool = False) -> np.ndarray:
     return np.linalg.eigvals(gains.a - gains.b @ k)
 
 
+@dataclass(frozen=True)
+class DiscreteGains:
+    """Discrete LQR servo gains for one period and command delay, in the signals the estimator gives.
+
+    The law is u[k] = −k_f·[θ − θref, ψ, θ̇, ψ̇] − k_i·z − Σⱼ k_u[j]·u[k−1−j] with θ̇ the controller's own
+    estimate (a difference of θ over the period) and u[k−1−j] the common command *applied* j + 1 periods ago [V].
+    ``k_x`` is the same optimal law in the model's state [θ, ψ, θ̇, ψ̇, z, u[k−1], …] (true θ̇) — the numbers to
+    compare with the continuous design. ``*_scaled``: with the original's 0.85 on the θ̇ gain of ``k_x`` (applied
+    in the model's coordinates, then converted like the rest). ``ad``/``bd``: the discrete design model (input: the
+    common voltage u[k]); ``qd``/``rd``/``nd``: its exactly discretised cost (state, input, cross weights).
+    """
+
+    k_f: tuple[float, float, float, float]
+    k_i: float
+    k_u: tuple[float, ...]
+    k_f_scaled: tuple[float, float, float, float]
+    k_u_scaled: tuple[float, ...]
+    k_x: tuple[float, ...]
+    period_s: float
+    delay_s: float
+    ad: np.ndarray = field(repr=False)
+    bd: np.ndarray = field(repr=False)
+    qd: np.ndarray = field(repr=False)
+    rd: np.ndarray = field(repr=False)
+    nd: np.ndarray = field(repr=False)
+    vbat_mv: float = 8000.0
+
+    def as_dict(self) -> dict[str, object]:
+        return {"k_f": [float(k) for k in self.k_f], "k_i": float(self.k_i), "k_u": [float(k) for k in self.k_u],
+                "k_f_scaled": [float(k) for k in self.k_f_scaled],
+                "k_u_scaled": [float(k) for k in self.k_u_scaled], "k_x": [float(k) for k in self.k_x],
+                "period_ms": self.period_s * 1000.0, "delay_ms": self.delay_s * 1000.0,
+                "spectral_radius": float(np.max(np.abs(self.closed_loop_poles())))}
+
+    def k_used(self, scaled: bool) -> tuple[float, float, float, float]:
+        return self.k_f_scaled if scaled else self.k_f
+
+    def k_u_used(self, scaled: bool) -> tuple[float, ...]:
+        return self.k_u_scaled if scaled else self.k_u
+
+    def closed_loop_poles(self, scaled: bool = False) -> np.ndarray:
+        """Poles (z-plane) of the design model under the law with the true state (``k_x``)."""
+        k = np.array(self.k_x, dtype=float).reshape(1, -1)
+        if scaled:
+            k[0, 2] *= THETA_DOT_SCALE
+        return np.linalg.eigvals(self.ad - self.bd @ k)
+
+
+def _vanloan(f: np.ndarray, w: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(e^{F h}, ∫₀ʰ e^{F't} W e^{Ft} dt) by one matrix exponential (Van Loan 1978)."""
+    from scipy.linalg import expm
+
+    n = f.shape[0]
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n] = -f.T
+    m[:n, n:] = w
+    m[n:, n:] = f
+    e = expm(m * h)
+    phi = e[n:, n:]
+    return phi, phi.T @ e[:n, n:]
+
+
+def _delay_segments(period_s: float, delay_s: float) -> tuple[int, list[tuple[float, int]]]:
+    """Whole-or-part periods of delay ``nd`` and, for one period k, the pieces (length, j): u[k−j] acts for that
+    long. nd = 0: [(T, 0)]; otherwise u[k−nd] for τ = delay − (nd − 1)·T ∈ (0, T], then u[k−nd+1]."""
+    t, d = float(period_s), float(delay_s)
+    nd = math.ceil(d / t - 1e-9) if d > 1e-12 else 0
+    if nd == 0:
+        return 0, [(t, 0)]
+    tau = min(t, max(0.0, d - (nd - 1) * t))
+    return nd, [(tau, nd), (t - tau, nd - 1)]
+
+
+def design_nxtway_dlqr(period_s: float, delay_s: float = 0.0, params=None, vbat_mv: float = 8000.0,
+                       q: np.ndarray | None = None, r: np.ndarray | None = None) -> DiscreteGains:
+    """The LQR servo of :func:`design_nxtway_lqr` designed for a sampled loop: period ``period_s``, the command
+    applied ``delay_s`` after the sample (link + firmware), and expressed in the signals the estimator gives.
+
+    Model: the same augmented 5-state model [θ, ψ, θ̇, ψ̇, z] with the common voltage u (vl = vr = u), discretised
+    by zero-order hold at T. Delay: the standard augmentation — nd = ⌈delay/T⌉ past commands are states; within
+    period k, u[k−nd] still acts for τ = delay − (nd − 1)·T and u[k−nd+1] for the rest (nd = 0: u[k] all period;
+    delay = T: u[k−1] all period). One more past command than the delay needs is kept (see below).
+
+    Cost: the continuous cost ∫ x'Qx + u'Ru dt itself, integrated exactly over each period for the piecewise-
+    constant, delayed input (Van Loan: state, input and cross weights Qd, Rd, Nd), not the Riemann sum Q·T, R·T:
+    that makes the discrete design minimise the same objective as the continuous one for the input a sampled loop
+    can give, which is what "consistent with the continuous design" means; it also says how to weigh the input
+    across the delay's switching instant without a further choice (without delay the two agree to < 0.1 % at 4–10 ms).
+    R is on the common voltage: 1ᵀ·R·1 (2·10³ for R = 10³·I₂, exactly the two-input cost with equal inputs).
+    Solved by ``control.dlqr`` → the law u[k] = −k_x·ξ[k] on ξ = [x, z, u[k−1], …].
+
+    Coordinates: the controller does not know θ̇; it estimates it from the difference of θ over the last period.
+    That estimate, not the sampling of the gains, is what fails at 10 ms: in the linear sampled loop
+    (:func:`estimator_loop_poles`) the continuous gains have a real pole z ≈ −1.55 with the estimator, are stable
+    with the true θ̇, and stay unstable without the low-pass (the difference itself: the motors' fast mode,
+    −241 rad/s, mostly settles within a 10 ms period, so the difference is largely the response to the previous
+    command, and feeding it back makes u[k] follow u[k−1] with the wrong sign). A discrete LQR on the true state
+    alone does not fix that (z ≈ −1.46 with the estimator). But in the discrete model the difference is an exact
+    linear function of ξ[k] (θ[k−1] = first row of Φ⁻¹·(x[k] − Γ·the last period's commands)), so the optimal law
+    is rewritten, unchanged, on [θ, ψ, (θ[k] − θ[k−1])/T, ψ̇, z, u[k−1], …]: the gain on θ̇ shrinks and a gain on
+    the previous command(s) appears (k_u; the controller multiplies the common command it applied, in volts).
+    k_f(1) and k_i are untouched by the change. The estimator is used as it is: its low-pass on θ̇ (0.8 per 4 ms)
+    and the rectangle rule of ψ and z are outside the design; :func:`estimator_loop_poles` checks the loop with
+    them (stable at 4–30 ms, delays 0–1.5 T).
+
+    At T = 4 ms, delay 0, ``k_x`` is within 4 % of the continuous gains: a sampled LQR differs from the
+    continuous one to first order in T (0.5 % at 0.5 ms, 1 % at 1 ms, 3.9 % at 4 ms).
+    """
+    if not (math.isfinite(float(period_s)) and float(period_s) > 0):
+        raise ValueError(f"design_nxtway_dlqr: period_s must be > 0 s, got {period_s!r}")
+    if not (math.isfinite(float(delay_s)) and float(delay_s) >= 0):
+        raise ValueError(f"design_nxtway_dlqr: delay_s must be ≥ 0 s, got {delay_s!r}")
+    cont = design_nxtway_lqr(params, vbat_mv, q, r)
+    t = float(period_s)
+    nd, segments = _delay_segments(t, float(delay_s))
+    n = 5
+    m = nd + 1  # past commands in the state: u[k−1] … u[k−m]
+    big = n + m  # the state ξ; the extended vector [ξ; u[k]] has big + 1 entries
+    r_common = float(np.ones(2) @ cont.r @ np.ones(2))
+    f = np.zeros((n + 1, n + 1))
+    f[:n, :n] = cont.a
+    f[:n, n:] = cont.b
+    w = np.zeros((n + 1, n + 1))
+    w[:n, :n] = cont.q
+    w[n, n] = r_common
+
+    def command(j: int) -> np.ndarray:  # selects u[k−j] from [ξ; u[k]]
+        row = np.zeros((1, big + 1))
+        row[0, big if j == 0 else n + j - 1] = 1.0
+        return row
+
+    x_map = np.zeros((n, big + 1))
+    x_map[:, :n] = np.eye(n)
+    cost = np.zeros((big + 1, big + 1))
+    for h, j in segments:
+        lift = np.vstack([x_map, command(j)])
+        phi, wq = _vanloan(f, w, h)
+        cost += lift.T @ wq @ lift
+        x_map = (phi @ lift)[:n]
+    cost = 0.5 * (cost + cost.T)
+    ad = np.zeros((big, big))
+    bd = np.zeros((big, 1))
+    ad[:n, :] = x_map[:, :big]
+    bd[:n, 0] = x_map[:, big]
+    bd[n, 0] = 1.0  # u[k−1] at k+1 is u[k]
+    for j in range(1, m):
+        ad[n + j, n + j - 1] = 1.0
+    qd, rd, nd_cross = cost[:big, :big], cost[big:, big:], cost[:big, big:]
+    k, _s, _e = control.dlqr(ad, bd, qd, rd, nd_cross)
+    k_x = np.asarray(k, dtype=float).reshape(-1)
+    # θ[k−1] from ξ[k]: x[k] = Φ·x[k−1] + Σⱼ Γⱼ·u[k−1−j] (period k−1's commands are ξ[k]'s u[k−1−j])
+    phi5 = x_map[:, :n]
+    theta_prev = np.zeros(big)
+    theta_prev[:n] = np.linalg.inv(phi5)[0]
+    for j in range(m):
+        theta_prev[n + j] = -(np.linalg.inv(phi5)[0] @ x_map[:, big if j == 0 else n + j - 1])
+    diff = -theta_prev / t
+    diff[0] += 1.0 / t
+    to_signals = np.eye(big)
+    to_signals[2] = diff  # ξ → [θ, ψ, (θ[k] − θ[k−1])/T, ψ̇, z, u[k−1], …]
+    inv = np.linalg.inv(to_signals)
+    k_s = k_x @ inv
+    k_x_scaled = k_x.copy()
+    k_x_scaled[2] *= THETA_DOT_SCALE
+    k_s_scaled = k_x_scaled @ inv
+
+    def four(v: np.ndarray) -> tuple[float, float, float, float]:
+        return (float(v[0]), float(v[1]), float(v[2]), float(v[3]))
+
+    return DiscreteGains(four(k_s), float(k_s[4]), tuple(float(v) for v in k_s[n:]), four(k_s_scaled),
+                         tuple(float(v) for v in k_s_scaled[n:]), tuple(float(v) for v in k_x), t, float(delay_s),
+                         ad, bd, qd, rd, nd_cross, float(vbat_mv))
+
+
+def estimator_loop_poles(gains: Gains | DiscreteGains, period_s: float, delay_s: float = 0.0, scaled: bool = True,
+                         theta_dot_lpf: float | None = None, params=None) -> np.ndarray:
+    """Poles (z-plane) of the sampled loop as :class:`NxtwayController` runs it: the linear plant (ZOH), the
+    command applied ``delay_s`` after the sample, and the on-brick estimator — ψ by the rectangle rule from the
+    gyro, θ = motor angle + ψ, θ̇ the low-passed difference of θ (``theta_dot_lpf`` per period; default 0.8 per
+    4 ms as :meth:`NxtwayController.for_period`), z by the rectangle rule — with ``gains`` (continuous or
+    discrete). One pole is at 1 whatever the gains: a constant error of the integrated gyro (the robot then
+    stands still with a wheel offset; on the robot the offset tracking takes it).
+    """
+    from emulator.plants.nxtway import NxtwayParams, linearise
+
+    p = params if params is not None else NxtwayParams()
+    a4, b4, _c, _d = linearise(p, gains.vbat_mv)
+    b = b4.sum(axis=1, keepdims=True)
+    t = float(period_s)
+    lp = 0.8 ** (t / 0.004) if theta_dot_lpf is None else float(theta_dot_lpf)
+    k1, k2, k3, k4 = gains.k_used(scaled)
+    k_u = list(gains.k_u_used(scaled)) if isinstance(gains, DiscreteGains) else []
+    nd, segments = _delay_segments(t, float(delay_s))
+    mm = max(1, nd, len(k_u))
+    k_u += [0.0] * (mm - len(k_u))
+    # s = [θ, ψ, θ̇, ψ̇ (plant), ψ_est, θ_prev, θ̇_est, z, u[k−1] … u[k−mm]]
+    size = 8 + mm
+    e = np.eye(size)
+    psi_est = e[4] + t * e[3]
+    theta = e[0] - e[1] + psi_est  # encoder (wheel − body) + ψ_est
+    theta_dot = lp * e[6] + (1.0 - lp) * (theta - e[5]) / t
+    u = -(k1 * theta + k2 * psi_est + k3 * theta_dot + k4 * e[3] + gains.k_i * e[7])
+    u = u - sum(k_u[j] * e[8 + j] for j in range(mm))
+
+    def command(j: int) -> np.ndarray:
+        return u if j == 0 else e[8 + j - 1]
+
+    from scipy.linalg import expm
+
+    x_map = e[:4]
+    for h, j in segments:
+        f = np.zeros((5, 5))
+        f[:4, :4] = a4
+        f[:4, 4:] = b
+        ph = expm(f * h)
+        x_map = ph[:4, :4] @ x_map + np.outer(ph[:4, 4], command(j))
+    loop = np.zeros((size, size))
+    loop[:4] = x_map
+    loop[4], loop[5], loop[6], loop[7], loop[8] = psi_est, theta, theta_dot, e[7] + t * theta, u
+    for j in range(1, mm):
+        loop[8 + j] = e[8 + j - 1]
+    return np.linalg.eigvals(loop)
+
+
 @dataclass
 class NxtwayController:
     """The on-brick balance controller of the original (nxtOSEK ``balance_control``), one call per period.
@@ -110,8 +337,12 @@ class NxtwayController:
     Control: u = −k_f·(x − x_ref) − k_i·∫(θ − θref)dt [V], PWM = u / Vmax(V_B) · 100 rounded and saturated to
     ±100; yaw: ∓``yaw_gain_v_per_rad``·(θl − θr)/2 on the left/right wheel keeps the wheels together.
 
+    With :class:`DiscreteGains` (:func:`design_nxtway_dlqr`) the law adds −Σⱼ k_u[j]·u[k−1−j], the common
+    command applied j + 1 periods ago in volts (the mean of the two PWMs sent × Vmax/100: after rounding and
+    saturation, what the plant got), and the period must be the one the gains were designed for.
+
     Args:
-        gains: from :func:`design_nxtway_lqr`.
+        gains: from :func:`design_nxtway_lqr` or :func:`design_nxtway_dlqr`.
         period_s: control period (0.004 on the brick).
         scaled: use the original's 0.85-scaled θ̇ gain (default) or the pure LQR gain.
         theta_dot_lpf: low-pass coefficient of θ̇ (0.8).
@@ -121,7 +352,7 @@ class NxtwayController:
         offset_counts: initial gyro offset (600: a typical HiTechnic unit) until :meth:`calibrate`.
     """
 
-    gains: Gains
+    gains: Gains | DiscreteGains
     period_s: float = 0.004
     scaled: bool = True
     theta_dot_lpf: float = 0.8
@@ -140,6 +371,14 @@ class NxtwayController:
     u_v: float = 0.0
     steps: int = 0
     _theta_prev: float | None = field(default=None, repr=False)
+    #: discrete gains only: the common commands applied 1, 2, … periods ago [V], newest first
+    _u_applied: list[float] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        g = self.gains
+        if isinstance(g, DiscreteGains) and not math.isclose(float(self.period_s), g.period_s, rel_tol=1e-9):
+            raise ValueError(f"NxtwayController: the discrete gains are for a {g.period_s * 1000:g} ms period, "
+                             f"not {float(self.period_s) * 1000:g} ms (design_nxtway_dlqr at this period)")
 
     # -- calibration ------------------------------------------------------------------------------------------
     def calibrate(self, gyro_samples: list[int] | np.ndarray) -> float:
@@ -156,6 +395,7 @@ class NxtwayController:
         self.integral_rad_s = self.u_v = 0.0
         self.steps = 0
         self._theta_prev = None
+        self._u_applied.clear()
 
     def set_battery_mv(self, vbat_mv: float, filtered: bool = True) -> None:
         if filtered and self.steps > 0:
@@ -191,11 +431,22 @@ class NxtwayController:
         k1, k2, k3, k4 = self.gains.k_used(self.scaled)
         u = -(k1 * err + k2 * self.psi_rad + k3 * self.theta_dot_rad_per_s + k4 * self.psi_dot_rad_per_s
               + self.gains.k_i * self.integral_rad_s)
+        discrete = isinstance(self.gains, DiscreteGains)
+        if discrete:
+            past = self._u_applied
+            for kj, uj in zip(self.gains.k_u_used(self.scaled), past):
+                u -= kj * uj
         self.integral_rad_s += err * dt
         self.u_v = u
         du = self.yaw_gain_v_per_rad * 0.5 * (float(left_counts) - float(right_counts)) * _RAD_PER_DEG
         self.steps += 1
-        return self.pwm(u - du), self.pwm(u + du)
+        pwm_l, pwm_r = self.pwm(u - du), self.pwm(u + du)
+        if discrete:
+            n_past = len(self.gains.k_u)
+            if n_past:
+                past.insert(0, 0.5 * (pwm_l + pwm_r) * vmax_v(self.vbat_mv) / 100.0)
+                del past[n_past:]
+        return pwm_l, pwm_r
 
     def pwm(self, volts: float) -> int:
         """u [V] → PWM % at the current battery voltage, rounded, saturated to ±100."""
@@ -206,7 +457,7 @@ class NxtwayController:
         return 100 if pwm > 100 else (-100 if pwm < -100 else int(pwm))
 
     @classmethod
-    def for_period(cls, gains: Gains, period_s: float, **kwargs: object) -> NxtwayController:
+    def for_period(cls, gains: Gains | DiscreteGains, period_s: float, **kwargs: object) -> NxtwayController:
         """A controller for a period other than 4 ms with the filters' time constants kept: the θ̇ low-pass
         0.8 and the offset tracking 0.001 are per 4 ms step in the original, so they are rescaled to
         0.8^(T/4 ms) and 1 − 0.999^(T/4 ms)."""
