@@ -17,6 +17,16 @@
    ``sweep=True`` (hil) repeats a short run at growing periods on each link and reports the longest period that
    still balances (the HIL limit per link).
 
+3. The gains (``design``): ``continuous`` — the published continuous-time design, what the brick runs at 4 ms;
+   ``discrete`` (default in ``hil`` and ``sim``) — :func:`hil.balance.design_nxtway_dlqr` for the run's period and
+   command delay, in the estimator's own signals. The delay designed for (``design_delay_ms``; None = estimated):
+   in ``hil`` the time from the brick answering the gyro request to the second SetOutputState reaching it,
+   measured over a few dry I/O cycles at the end of the calibration (the link's modelled latency on ``emu://``,
+   the host's clock on a real link), plus :data:`FIRMWARE_DELAY_MS`; in ``sim`` ``delay_ms`` plus the plant's
+   1 ms bridge dead time. With the continuous gains a PC loop without latency does not balance at 10 ms (a ±11°
+   sign-flipping wobble: the θ̇ estimate closes a loop through the previous command) and falls at 15 ms;
+   docs/labs/nxtway.md.
+
 Scenario (emulated): the gyro (offset 607 counts, slow drift, noise, 1-count quantisation) is calibrated at rest,
 the robot balances, and at ``push_at_s`` a push adds ``push_deg_per_s`` of pitch rate (≈ 7° of tilt at 150 °/s).
 The plant's true pitch is logged for the figures (``pitch_deg``); the controller's own estimate too.
@@ -33,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from hil import plots
-from hil.balance import NxtwayController, design_nxtway_lqr
+from hil.balance import NxtwayController, design_nxtway_dlqr, design_nxtway_lqr
 from hil.brick import Brick, connect
 from hil.datalog import Recorder
 from hil.labs.common import FixedRate, is_emu, print_table, write_csv, write_summary
@@ -49,6 +59,14 @@ PROGRAM_FILE = "nxtway.rxe"
 GYRO_PORT = 0  # S1
 LEFT, RIGHT = 1, 2  # B, C
 
+#: The brick's own part of the command delay [ms]: GetInputValues returns the value sampled in the previous 1 ms
+#: firmware pass, and a SetOutputState reaches the H-bridge at the next pass and then its 1 ms dead time (the
+#: emulator models both; on an NXT the AVR co-processor's 1 ms exchange of ADC values and PWM is the same order).
+FIRMWARE_DELAY_MS = 2.0
+#: Dry I/O cycles timed at the end of the calibration for the delay estimate (median).
+DELAY_PROBES = 3
+DESIGNS = ("continuous", "discrete")
+
 DEFAULTS: dict[str, Any] = {
     "mode": "on-brick",  # on-brick | hil | sim
     "link": None,  # usb | bluetooth | none (hil); None = the URL's
@@ -61,8 +79,10 @@ DEFAULTS: dict[str, Any] = {
     "iomap": True,  # one ReadIOMap for both counters instead of GetOutputState × 2
     "calib_s": 1.0,
     "delay_ms": 0.0,  # sim only
+    "design": None,  # continuous | discrete; None = discrete in hil and sim, continuous on the brick
+    "design_delay_ms": None,  # the command delay the discrete design is made for; None = estimated
     "sweep": False,
-    "sweep_links": ("usb", "bluetooth"),
+    "sweep_links": ("none", "usb", "bluetooth"),
     "sweep_periods_ms": (4, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 80, 100, 150, 200),
     "sweep_duration_s": 8.0,
     "balanced_band_deg": 5.0,
@@ -165,7 +185,8 @@ def run_on_brick(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
     }
     return {"record": rec, "period_ms": period_ms, "pushed": pushed, "gyro_offset_counts": calib,
             "fallen": bool(plant.fallen) if plant is not None else None, "round_trips_per_period": 0,
-            "telegrams_per_period": 0, "overruns": 0}
+            "telegrams_per_period": 0, "overruns": 0, "design": "continuous", "design_delay_ms": None,
+            "design_delay_source": None}
 
 
 # -- on the PC ------------------------------------------------------------------------------------------------
@@ -190,12 +211,36 @@ def _drive(brick: Brick, port: int, pwm: int) -> None:
                            RunState.RUNNING, 0, reply=False)
 
 
+def measure_command_delay_ms(brick: Brick, iomap: bool, n: int = DELAY_PROBES) -> float:
+    """The link's part of the command delay [ms]: median over ``n`` dry I/O cycles as the loop makes them (gyro,
+    counters, two SetOutputState of 0 % — the robot is still held) of the time from the brick answering the gyro
+    request (taken as half its round trip) to the second SetOutputState sent. On ``emu://`` the link model's
+    latency in virtual time (0 for ``link=none``, ~5.3 ms for usb); on a real link the host clock's view, where a
+    send returns once written."""
+    clock = brick.clock
+    out = []
+    for _ in range(max(1, int(n))):
+        t0 = clock.monotonic()
+        brick.get_input_values(GYRO_PORT)
+        t1 = clock.monotonic()
+        read_counts(brick, iomap)
+        _drive(brick, LEFT, 0)
+        _drive(brick, RIGHT, 0)
+        out.append((clock.monotonic() - t0) - 0.5 * (t1 - t0))
+    return float(np.median(out)) * 1000.0
+
+
+def design_choice(o: dict[str, Any]) -> str:
+    """``design`` with its default: the continuous design on the brick, the discrete one from the PC and in sim."""
+    if o["design"] is not None:
+        return str(o["design"])
+    return "continuous" if o["mode"] == "on-brick" else "discrete"
+
+
 def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
     """The controller on the PC: every period gyro + counters in, two no-reply SetOutputStates out."""
     period_s = (10.0 if o["period_ms"] is None else float(o["period_ms"])) / 1000.0
     vbat = brick.get_battery_level_mv()
-    gains = design_nxtway_lqr(None, vbat)
-    c = NxtwayController.for_period(gains, period_s, scaled=bool(o["scaled"]), vbat_mv=vbat)
     brick.set_input_mode(GYRO_PORT, SensorType.LIGHT_INACTIVE, SensorMode.RAW)
     for port in (LEFT, RIGHT):
         _drive(brick, port, 0)
@@ -209,6 +254,17 @@ def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
         if r.valid:
             samples.append(int(r.raw_adc))
         clock.sleep(0.004)
+    design = design_choice(o)
+    probe_ms = measure_command_delay_ms(brick, bool(o["iomap"])) if design == "discrete" else None
+    if o["design_delay_ms"] is not None:
+        delay_ms, source = float(o["design_delay_ms"]), "option"
+    elif probe_ms is not None:
+        delay_ms, source = probe_ms + FIRMWARE_DELAY_MS, f"measured I/O + {FIRMWARE_DELAY_MS:g} ms firmware"
+    else:
+        delay_ms, source = None, None
+    gains = (design_nxtway_dlqr(period_s, delay_ms / 1000.0, None, vbat) if design == "discrete"
+             else design_nxtway_lqr(None, vbat))
+    c = NxtwayController.for_period(gains, period_s, scaled=bool(o["scaled"]), vbat_mv=vbat)
     c.calibrate(samples)
     left0, right0, _ = read_counts(brick, bool(o["iomap"]))
     plant = _plant(brick)
@@ -248,7 +304,8 @@ def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
     iterations = max(1, len(io_ms))
     link, link_kind = link_info(brick.transport)
     return {"record": rec.arrays(), "period_ms": period_s * 1000.0, "pushed": pushed, "link": link,
-            "link_kind": link_kind,
+            "link_kind": link_kind, "design": design, "design_delay_ms": delay_ms, "design_delay_source": source,
+            "measured_command_delay_ms": probe_ms, "controller_gains": gains.as_dict(),
             "gyro_offset_counts": float(np.mean(samples)) if samples else math.nan, "fallen": fallen,
             "round_trips_per_period": rts / iterations, "telegrams_per_period": rts / iterations + 2,
             "io_ms_per_period": float(np.mean(io_ms)) if io_ms else math.nan, "overruns": loop.overruns,
@@ -270,8 +327,17 @@ def simulate(o: dict[str, Any]) -> dict[str, Any]:
     period_ms = 4 if o["period_ms"] is None else int(o["period_ms"])
     delay_ms = int(round(float(o["delay_ms"])))
     vbat = world.battery.reported_mv()
-    c = NxtwayController.for_period(design_nxtway_lqr(None, vbat), period_ms / 1000.0, scaled=bool(o["scaled"]),
-                                    vbat_mv=vbat)
+    design = design_choice(o)
+    if design == "discrete" and o["design_delay_ms"] is not None:
+        design_delay_ms, source = float(o["design_delay_ms"]), "option"
+    elif design == "discrete":
+        bridge_ms = plant.params.drive_delay_s * 1000.0
+        design_delay_ms, source = delay_ms + bridge_ms, f"delay_ms + {bridge_ms:g} ms bridge dead time"
+    else:
+        design_delay_ms, source = None, None
+    gains = (design_nxtway_dlqr(period_ms / 1000.0, design_delay_ms / 1000.0, None, vbat) if design == "discrete"
+             else design_nxtway_lqr(None, vbat))
+    c = NxtwayController.for_period(gains, period_ms / 1000.0, scaled=bool(o["scaled"]), vbat_mv=vbat)
     n_cal = int(float(o["calib_s"]) * 1000)
     samples = []
     for k in range(n_cal):
@@ -301,7 +367,8 @@ def simulate(o: dict[str, Any]) -> dict[str, Any]:
             break
     return {"record": rec.arrays(), "period_ms": period_ms, "pushed": push_k >= 0, "fallen": plant.fallen,
             "gyro_offset_counts": float(np.mean(samples)), "delay_ms": delay_ms, "round_trips_per_period": 0,
-            "telegrams_per_period": 0, "overruns": 0}
+            "telegrams_per_period": 0, "overruns": 0, "design": design, "design_delay_ms": design_delay_ms,
+            "design_delay_source": source, "controller_gains": gains.as_dict()}
 
 
 # -- analysis -------------------------------------------------------------------------------------------------
@@ -367,7 +434,8 @@ def sweep(brick_url: str, o: dict[str, Any]) -> dict[str, Any]:
             r = _one(brick_url, oo)
             rows.append({"period_ms": period, "balanced": r["balanced"], "max_abs_pitch_deg": r["max_abs_pitch_deg"],
                          "io_ms_per_period": r.get("io_ms_per_period"), "overruns": r.get("overruns"),
-                         "achieved_period_ms": r.get("achieved_period_ms"), "sim_seconds": r["sim_seconds"]})
+                         "achieved_period_ms": r.get("achieved_period_ms"), "sim_seconds": r["sim_seconds"],
+                         "design": r.get("design"), "design_delay_ms": r.get("design_delay_ms")})
             io_ms = max(io_ms, float(r.get("io_ms_per_period") or 0.0))
             if r["balanced"]:
                 best, fails = period, 0
@@ -390,6 +458,18 @@ def check_options(brick_url: str, o: dict[str, Any]) -> None:
             float(o["period_ms"]) < 1 or float(o["period_ms"]) != int(o["period_ms"])):
         raise ValueError(f"nxtway: period_ms (--period-ms) must be a whole number of ms ≥ 1 in mode {o['mode']} "
                          f"(the brick's 1 ms tick), got {o['period_ms']!r}")
+    if o["design"] is not None and o["design"] not in DESIGNS:
+        raise ValueError(f"nxtway: design (--design) must be continuous or discrete, got {o['design']!r}")
+    if o["mode"] == "on-brick" and o["design"] == "discrete":
+        raise ValueError("nxtway: design (--design discrete) is for the PC loop (--mode hil or sim); the brick "
+                         "program runs the continuous design at its own period")
+    if o["design_delay_ms"] is not None:
+        d = o["design_delay_ms"]
+        if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d < 0:
+            raise ValueError(f"nxtway: design_delay_ms (--design-delay-ms) must be a number ≥ 0 ms, got {d!r}")
+        if design_choice(o) != "discrete":
+            raise ValueError(f"nxtway: design_delay_ms (--design-delay-ms) is the delay the discrete design is made "
+                             f"for; with the continuous design (mode {o['mode']}) it would be ignored")
     if not float(o["duration_s"]) > 0:
         raise ValueError(f"nxtway: duration_s (--duration) must be > 0 s, got {o['duration_s']!r}")
     if o["sweep"] and not is_emu(brick_url):
@@ -431,8 +511,10 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/nxtway", **options
         "period_ms": res["period_ms"],
         "gains": gains.as_dict(),
         "gains_used": "scaled" if o["scaled"] else "lqr",
+        "design": res.get("design", "continuous"),
+        "design_delay_ms": res.get("design_delay_ms"),
         "push_deg_per_s": float(o["push_deg_per_s"]) if res.get("pushed") else 0.0,
-        **{k: v for k, v in res.items() if k not in ("period_ms",)},
+        **{k: v for k, v in res.items() if k not in ("period_ms", "design", "design_delay_ms")},
         "files": {"csv": "nxtway.csv", "figures": files},
     }
     if o["sweep"]:
@@ -447,12 +529,20 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/nxtway", **options
         ("k_f θ̇ × 0.85", f"{gains.k_f_scaled[2]:.4f}", "V·s/rad"),
         ("k_i", gains.k_i, "V/(rad·s)"),
         ("mode / link / period", f"{summary['mode']} / {summary['link']} / {res['period_ms']:g}", "ms"),
+        ("design" + (" / delay designed for" if summary["design_delay_ms"] is not None else ""),
+         summary["design"] + (f" / {summary['design_delay_ms']:.2f} ms" if summary["design_delay_ms"] is not None
+                              else ""), ""),
         ("balanced", summary["balanced"], ""),
         ("max |pitch|", summary["max_abs_pitch_deg"], "°"),
         ("tilt after push", summary.get("push_tilt_deg", math.nan), "°"),
         ("wheel angle at the end", summary["wheel_final_deg"], "°"),
         ("virtual / wall time", f"{summary['sim_seconds']:.1f} / {summary['wall_seconds']:.2f}", "s"),
     ]
+    if summary["design"] == "discrete":
+        cg = summary["controller_gains"]
+        k_f, k_u = (cg["k_f_scaled"], cg["k_u_scaled"]) if o["scaled"] else (cg["k_f"], cg["k_u"])
+        rows.append(("k_f / k_i / k_u used", ", ".join(f"{k:.4f}" for k in k_f) + f" / {cg['k_i']:.4f} / "
+                     + ", ".join(f"{k:.4f}" for k in k_u), "V/rad, V/V"))
     if o["mode"] == "hil":
         rows.append(("round trips per period", summary["round_trips_per_period"], ""))
         rows.append(("I/O time per period", summary.get("io_ms_per_period"), "ms"))
@@ -530,6 +620,12 @@ def add_arguments(p) -> None:
     p.add_argument("--sweep", action="store_true", default=None)
     p.add_argument("--pure-lqr", action="store_true", default=None, help="θ̇ gain without the 0.85")
     p.add_argument("--delay-ms", type=non_negative("--delay-ms", "ms"), default=None, help="sim mode: pure delay")
+    p.add_argument("--design", choices=DESIGNS, default=None,
+                   help="the gains: continuous (the published design; on-brick) or discrete (for the run's period "
+                        "and command delay; default in hil and sim)")
+    p.add_argument("--design-delay-ms", type=non_negative("--design-delay-ms", "ms"), default=None, metavar="MS",
+                   help="discrete design: the command delay to design for (default: estimated — hil: the measured "
+                        f"link I/O + {FIRMWARE_DELAY_MS:g} ms firmware; sim: --delay-ms + 1 ms bridge)")
     p.add_argument("--seed", type=int, default=None)
 
 
@@ -542,7 +638,8 @@ def argparse_bool():
 def options_from(args) -> dict[str, Any]:
     return {"mode": args.mode, "link": args.link, "period_ms": args.period_ms, "duration_s": args.duration,
             "push": args.push, "push_deg_per_s": args.push_rate, "sweep": args.sweep, "delay_ms": args.delay_ms,
-            "scaled": False if args.pure_lqr else None, "seed": args.seed}
+            "scaled": False if args.pure_lqr else None, "seed": args.seed, "design": args.design,
+            "design_delay_ms": args.design_delay_ms}
 
 
 if __name__ == "__main__":

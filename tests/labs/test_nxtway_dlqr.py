@@ -1,0 +1,183 @@
+"""NXTway-GS: the discrete LQR design for a PC loop's period and command delay, and the lab's ``design`` option."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from hil.balance import (
+    DiscreteGains,
+    NxtwayController,
+    design_nxtway_dlqr,
+    design_nxtway_lqr,
+    estimator_loop_poles,
+    vmax_v,
+)
+from hil.labs import nxtway
+
+
+def _without_the_gyro_mode(poles: np.ndarray) -> np.ndarray:
+    """The loop always has one pole at 1 (a constant error of the integrated gyro); the rest decide stability."""
+    at_one = np.abs(poles - 1.0) < 1e-6
+    assert at_one.sum() == 1, poles
+    return poles[~at_one]
+
+
+# -- the design -----------------------------------------------------------------------------------------------
+def test_discrete_design_at_4ms_is_close_to_the_continuous_one():
+    c = design_nxtway_lqr()
+    k_c = np.array([*c.k_f, c.k_i])
+
+    def gap(period_s: float) -> float:
+        d = design_nxtway_dlqr(period_s)
+        assert d.k_x[5] == pytest.approx(0.0, abs=1e-9)  # no delay: the previous command does not act
+        return float(np.max(np.abs(np.array(d.k_x[:5]) / k_c - 1.0)))
+
+    # A sampled LQR differs from the continuous one to first order in T: measured 0.49 % at 0.5 ms, 0.99 % at
+    # 1 ms, 3.9 % at 4 ms (≈ 1 % per ms). So: within 5 % at the brick's 4 ms, and it converges as T → 0.
+    assert gap(0.004) < 0.05
+    assert gap(0.0005) < 0.006
+    assert gap(0.0005) < gap(0.001) < gap(0.004)
+
+
+@pytest.mark.parametrize("delay_frac", [0.0, 0.4, 1.0, 1.7])
+def test_discrete_law_on_the_estimators_signals_is_the_state_law(delay_frac):
+    """k_f/k_i/k_u on [θ, ψ, (θ[k] − θ[k−1])/T, ψ̇, z, past commands] give the same u as k_x on the true state,
+    for any trajectory of the design model (fractional delay, whole period, more than a period)."""
+    t = 0.010
+    g = design_nxtway_dlqr(t, delay_frac * t)
+    assert isinstance(g, DiscreteGains) and len(g.k_u) == math.ceil(delay_frac - 1e-9) + 1
+    assert np.all(np.abs(g.closed_loop_poles()) < 1.0)
+    rng = np.random.default_rng(1)
+    xi = rng.normal(size=g.ad.shape[0]) * 0.01
+    k_x = np.array(g.k_x)
+    for _k in range(20):
+        xi_next = g.ad @ xi + g.bd[:, 0] * (-(k_x @ xi) + rng.normal() * 0.1)
+        signals = [xi_next[0], xi_next[1], (xi_next[0] - xi[0]) / t, xi_next[3]]
+        u_signals = -(np.dot(g.k_f, signals) + g.k_i * xi_next[4] + np.dot(g.k_u, xi_next[5:]))
+        assert u_signals == pytest.approx(-(k_x @ xi_next), rel=1e-7, abs=1e-9)
+        xi = xi_next
+
+
+def test_the_estimator_closes_a_sign_flipping_loop_with_the_continuous_gains_and_not_with_the_discrete_ones():
+    c = design_nxtway_lqr()
+    at_4 = _without_the_gyro_mode(estimator_loop_poles(c, 0.004))
+    assert np.max(np.abs(at_4)) < 1.0  # the brick's own loop
+    at_10 = _without_the_gyro_mode(estimator_loop_poles(c, 0.010))
+    worst = at_10[np.argmax(np.abs(at_10))]
+    assert abs(worst.imag) < 1e-9 and -1.6 < worst.real < -1.5  # the z ≈ −1.55 of the fall at 10 ms
+    for period in (0.004, 0.010, 0.020):
+        for delay in (0.0, 0.002, 0.5 * period, period):
+            d = design_nxtway_dlqr(period, delay)
+            for scaled in (True, False):
+                poles = _without_the_gyro_mode(estimator_loop_poles(d, period, delay, scaled=scaled))
+                assert np.max(np.abs(poles)) < 0.999, (period, delay, scaled)
+
+
+def test_design_refuses_bad_period_and_delay():
+    with pytest.raises(ValueError, match="period_s must be > 0 s"):
+        design_nxtway_dlqr(0.0)
+    with pytest.raises(ValueError, match="delay_s must be ≥ 0 s"):
+        design_nxtway_dlqr(0.01, -0.001)
+
+
+# -- the controller -------------------------------------------------------------------------------------------
+def test_controller_feeds_back_the_command_it_applied():
+    g = design_nxtway_dlqr(0.010, 0.002)
+    c = NxtwayController.for_period(g, 0.010, vbat_mv=8000.0)
+    c.calibrate([600])
+    pwm1 = c.step(610, 0, 0)
+    applied = 0.5 * (pwm1[0] + pwm1[1]) * vmax_v(8000.0) / 100.0
+    z_before = c.integral_rad_s
+    c.step(605, 3, 3)
+    k1, k2, k3, k4 = g.k_f_scaled
+    state_part = -(k1 * c.theta_rad + k2 * c.psi_rad + k3 * c.theta_dot_rad_per_s + k4 * c.psi_dot_rad_per_s
+                   + g.k_i * z_before)
+    assert c.u_v == pytest.approx(state_part - g.k_u_scaled[0] * applied)
+    assert c._u_applied and len(c._u_applied) <= len(g.k_u)
+    c.reset()
+    assert c._u_applied == []
+    with pytest.raises(ValueError, match="discrete gains are for a 10 ms period, not 4 ms"):
+        NxtwayController(g)
+
+
+# -- the lab --------------------------------------------------------------------------------------------------
+def test_pc_loop_at_10ms_without_latency_balances_with_the_discrete_design_only(tmp_path):
+    opts = {"mode": "hil", "period_ms": 10, "duration_s": 4.0, "push": False, "plots": False}
+    cont = nxtway.run("emu://?link=none", tmp_path / "c", design="continuous", **opts)
+    # measured (seed 0): a growing ±11.5° wobble by 4 s, 0.16° with the discrete gains
+    assert not cont["balanced"] and cont["max_abs_pitch_deg"] > 8.0
+    disc = nxtway.run("emu://?link=none", tmp_path / "d", **opts)
+    assert disc["design"] == "discrete" and disc["balanced"] and disc["max_abs_pitch_deg"] < 0.5
+
+
+def test_model_alone_with_a_pure_delay(tmp_path):
+    opts = {"mode": "sim", "period_ms": 10, "delay_ms": 2.0, "duration_s": 4.0, "push": False, "plots": False}
+    cont = nxtway.run("emu://", tmp_path / "c", design="continuous", **opts)
+    assert cont["max_abs_pitch_deg"] > 8.0  # measured 10.2°
+    disc = nxtway.run("emu://", tmp_path / "d", **opts)
+    assert disc["balanced"] and disc["max_abs_pitch_deg"] < 0.5  # measured 0.11°
+    assert disc["design_delay_ms"] == pytest.approx(3.0)  # 2 ms + the 1 ms bridge dead time
+    assert "bridge" in disc["design_delay_source"]
+
+
+def test_summary_records_the_design_and_the_delay(tmp_path):
+    usb = nxtway.run("emu://?link=usb", tmp_path / "usb", mode="hil", period_ms=10, duration_s=0.5, push=False,
+                     plots=False)
+    on_disk = json.loads((tmp_path / "usb" / "summary.json").read_text())
+    for s in (usb, on_disk):
+        assert s["design"] == "discrete"
+        # usb: half the gyro round trip back + the ReadIOMap round trip + two sends ≈ 5.27 ms, + 2 ms firmware
+        assert s["measured_command_delay_ms"] == pytest.approx(5.27, abs=0.05)
+        assert s["design_delay_ms"] == pytest.approx(s["measured_command_delay_ms"] + nxtway.FIRMWARE_DELAY_MS)
+        assert s["design_delay_source"].startswith("measured")
+        cg = s["controller_gains"]
+        assert cg["period_ms"] == pytest.approx(10.0) and cg["delay_ms"] == pytest.approx(s["design_delay_ms"])
+        assert len(cg["k_f"]) == 4 and len(cg["k_u"]) == 2 and cg["spectral_radius"] < 1.0
+        assert s["gains"]["k_f"][1] == pytest.approx(-34.19, abs=0.01)  # the published design, as before
+    none = nxtway.run("emu://", tmp_path / "none", mode="hil", period_ms=10, duration_s=0.5, push=False, plots=False)
+    assert none["measured_command_delay_ms"] == 0.0 and none["design_delay_ms"] == nxtway.FIRMWARE_DELAY_MS
+    given = nxtway.run("emu://", tmp_path / "given", mode="hil", period_ms=10, duration_s=0.5, push=False,
+                       plots=False, design_delay_ms=4.0)
+    assert given["design_delay_ms"] == 4.0 and given["design_delay_source"] == "option"
+    cont = nxtway.run("emu://", tmp_path / "cont", mode="hil", period_ms=10, duration_s=0.5, push=False,
+                      plots=False, design="continuous")
+    assert cont["design"] == "continuous" and cont["design_delay_ms"] is None
+    assert cont["controller_gains"]["k_f"] == pytest.approx(cont["gains"]["k_f"])
+
+
+def test_sweep_reports_the_limit_per_link_with_the_discrete_design(tmp_path):
+    s = nxtway.run("emu://", tmp_path, mode="hil", duration_s=0.5, push=False, plots=False, sweep=True,
+                   sweep_links=("none", "usb"), sweep_periods_ms=(10, 40), sweep_duration_s=3.0)
+    assert s["hil_limits_ms"] == {"none": 40, "usb": 40}
+    assert {row["design"] for r in s["sweep"].values() for row in r["runs"]} == {"discrete"}
+
+
+@pytest.mark.parametrize("opts, needle", [
+    ({"mode": "hil", "design": "lqr"}, "design (--design) must be continuous or discrete, got 'lqr'"),
+    ({"mode": "on-brick", "design": "discrete"}, "design (--design discrete) is for the PC loop"),
+    ({"mode": "hil", "design_delay_ms": -1.0}, "design_delay_ms (--design-delay-ms) must be a number ≥ 0 ms, got -1"),
+    ({"mode": "sim", "design_delay_ms": "5"}, "design_delay_ms (--design-delay-ms) must be a number ≥ 0 ms"),
+    ({"mode": "hil", "design": "continuous", "design_delay_ms": 3.0}, "with the continuous design (mode hil) it "
+                                                                      "would be ignored"),
+    ({"mode": "on-brick", "design_delay_ms": 3.0}, "with the continuous design (mode on-brick)"),
+])
+def test_bad_design_options_are_refused_naming_the_option(tmp_path, opts, needle):
+    with pytest.raises(ValueError) as err:
+        nxtway.run("emu://", tmp_path, plots=False, **opts)
+    assert needle in str(err.value)
+    assert not (tmp_path / "summary.json").exists()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--design", "bogus"], "argument --design: invalid choice: 'bogus'"),
+    (["--design-delay-ms", "-1"], "--design-delay-ms must be ≥ 0 ms, got '-1'"),
+])
+def test_bad_design_flags_are_refused_by_the_cli(capsys, tmp_path, argv, needle):
+    from hil import cli
+
+    code = cli.main(["lab", "nxtway", *argv, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
