@@ -71,9 +71,14 @@ __all__ = ["Server", "ServeLoop", "ServedProcess", "main", "parse_address", "par
 LOOPBACK = "127.0.0.1"
 _READ_CHUNK = 65536
 _LEN = struct.Struct("<H")
-#: Replies a client has not read yet, in bytes, beyond which its requests are not read either (back-pressure: a
-#: client that sends without reading fills its own socket buffers, not the emulator's memory).
+#: Replies a client has not read yet, in bytes, beyond which its requests are not taken either (back-pressure: a
+#: TCP client that sends without reading fills its own socket buffers, not the emulator's memory). A pty has no
+#: peer to push back on (the server holds its slave end, so it cannot tell that a client has gone), so there the
+#: oldest unread output is dropped instead, as a serial line without a reader loses it.
 OUT_HIGH = 256 * 1024
+#: Answers owed at once (requests taken, replies not yet due under a latency model) beyond which no more requests
+#: are taken from what a client sent — with OUT_HIGH it bounds what one read can make the server hold.
+MAX_OWED = 256
 #: a read this long or shorter may be one whole request for the direct path (longer ones: extended WRITE rules)
 _DIRECT_MAX = 2 + MAX_BT_REQUEST
 
@@ -203,8 +208,12 @@ class _Client:
         self.peer = peer
         self.alive = True
         self.out = bytearray()
-        # the selector interest: EVENT_READ unless OUT_HIGH bytes wait for the peer, EVENT_WRITE while any wait
+        # the selector interest: EVENT_READ unless the client is held (below), EVENT_WRITE while output waits
         self.events = selectors.EVENT_READ
+        # held: OUT_HIGH of output or MAX_OWED answers wait, so no more requests are taken from the decoder/splitter
+        # (and the socket is not read) until the client has read some; a timer then takes the rest (Server._resume)
+        self.held = False
+        self.dropped_out = 0  # pty: bytes of unread output dropped beyond OUT_HIGH
         # one slot per answer still owed, in the order the requests arrived: [payload or None until it is due]
         self.slots: deque[list] = deque()
         self.last_due = 0.0  # keeps this client's requests and replies in order under the latency model
@@ -556,6 +565,16 @@ class Server:
         peer_text = f"{peer[0]}:{peer[1]}"
         current = ep.client
         while current is not None and current.alive and current.sock is not None and _readable(current.sock):
+            if current.held:  # its input waits on back-pressure: only ask whether it has left
+                try:
+                    gone = current.sock.recv(1, socket.MSG_PEEK) == b""
+                except (BlockingIOError, InterruptedError):
+                    gone = False
+                except OSError:
+                    gone = True
+                if gone:
+                    self._drop(current)
+                break
             self._receive(current)  # the current client's input (and its EOF) comes first: it may have just left
         if ep.client is not None and ep.client.alive:
             self._refuse(ep, sock, peer_text)
@@ -676,6 +695,8 @@ class Server:
         decoder = client.decoder
         decoder.receive_data(data)
         while True:
+            if self._hold(client):
+                return
             try:
                 event = decoder.next_event()
             except FramingError:
@@ -695,11 +716,25 @@ class Server:
             self._schedule(time.monotonic() + NXT_SERVER_PARTIAL_S, lambda: self._flush_partial(client, seq))
 
     def _flush_partial(self, client: _Client, seq: int) -> None:
-        if client.alive and client.partial_seq == seq and client.splitter.buffered:
-            self._request(client, client.splitter.flush())
+        if not (client.alive and client.partial_seq == seq and client.splitter.buffered):
+            return
+        if not client.held:
+            self._nxt_server_events(client, b"")  # complete telegrams a resume has not taken yet go first
+            if not (client.alive and client.splitter.buffered):
+                return
+        if client.held or (client.sock is not None and _readable(client.sock)):
+            # the rest of the telegram may be waiting unread (held by back-pressure, or just arrived): not short yet
+            self._schedule(time.monotonic() + NXT_SERVER_PARTIAL_S, lambda: self._flush_partial(client, seq))
+            return
+        self._request(client, client.splitter.flush())
 
     def _nxt_server_events(self, client: _Client, data: bytes) -> None:
-        for event in client.splitter.feed(data):
+        splitter = client.splitter
+        splitter.receive_data(data)
+        while not self._hold(client):
+            event = splitter.next_event()
+            if event is None:
+                return
             if isinstance(event, LinkTypeQuery):
                 # nxt-server answers this itself (no brick, no link latency), but on the same stream as the
                 # replies: it must not overtake the reply to a request received before it
@@ -712,6 +747,27 @@ class Server:
                 self.errors += 1
             else:
                 self._request(client, event)
+
+    def _hold(self, client: _Client) -> bool:
+        """True (and the client held) when it owes OUT_HIGH of output or MAX_OWED answers: take no more requests."""
+        if client.sock is None:  # a pty: never held (see OUT_HIGH); its output is bounded in _fill instead
+            return False
+        if len(client.out) >= OUT_HIGH or len(client.slots) >= MAX_OWED:
+            if not client.held:
+                client.held = True
+                self._interest(client)
+            return True
+        return False
+
+    def _resume(self, client: _Client) -> None:
+        """A held client has read enough: take the requests already received, then read its socket again."""
+        if not client.alive or client.held:
+            return
+        if client.decoder is not None:
+            self._frames(client, b"")
+        elif client.splitter.buffered:
+            self._nxt_server_events(client, b"")
+        self._interest(client)
 
     def _due(self, client: _Client, delay_ms: float) -> tuple[float, bool]:
         """(when, now?): ``delay_ms`` from now but never before anything scheduled earlier for ``client``; ``now``
@@ -775,6 +831,13 @@ class Server:
         while slots and slots[0][0] is not None:
             client.out += slots.popleft()[0]
             ready = True
+        if client.sock is None and len(client.out) > OUT_HIGH:  # a pty nobody reads: drop the oldest output
+            excess = len(client.out) - OUT_HIGH
+            del client.out[:excess]
+            if not client.dropped_out:
+                self._note(f"{client.endpoint.name}: nobody reads the replies; dropping the oldest beyond "
+                           f"{OUT_HIGH} bytes")
+            client.dropped_out += excess
         if ready:
             self._flush(client)
 
@@ -790,9 +853,17 @@ class Server:
             del client.out[:n]
         if not client.alive or self._sel is None:
             return
-        pending = len(client.out)
-        events = (selectors.EVENT_READ if pending < OUT_HIGH else 0) | (selectors.EVENT_WRITE if pending else 0)
-        if events != client.events:  # a selector syscall only when the interest changes
+        if client.held and len(client.out) < OUT_HIGH // 2 and len(client.slots) < MAX_OWED // 2:
+            client.held = False  # room again (with hysteresis): take what was received, on the loop's next pass
+            self._schedule(time.monotonic(), lambda: self._resume(client))
+        self._interest(client)
+
+    def _interest(self, client: _Client) -> None:
+        """Register what the loop waits for on ``client``: input unless held, writability while output waits."""
+        if not client.alive or self._sel is None:
+            return
+        events = (0 if client.held else selectors.EVENT_READ) | (selectors.EVENT_WRITE if client.out else 0)
+        if events and events != client.events:  # a selector syscall only when the interest changes
             client.events = events
             fileobj = client.sock if client.sock is not None else client.fd
             self._sel.modify(fileobj, events, ("client", client, self))

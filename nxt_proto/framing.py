@@ -220,38 +220,46 @@ class NxtServerSplitter:
     def __init__(self) -> None:
         self._buf = bytearray()
 
-    def feed(self, data: bytes) -> list[object]:
+    def receive_data(self, data: bytes) -> None:
+        """Append one received chunk (a telegram whose length the table cannot tell ends where the buffer ends:
+        take the events of a chunk before receiving the next)."""
+        self._buf += data
+
+    def next_event(self) -> object | None:
+        """The next event of the bytes received so far, or None while the rest of a telegram is missing."""
         buf = self._buf
-        buf += data
+        if not buf:
+            return None
+        lead = buf[0]
+        if lead == NXT_SERVER_LINK_QUERY:
+            del buf[0]
+            return LinkTypeQuery()
+        if lead == NXT_SERVER_CLOSE:
+            del buf[0]
+            return CloseRequest()
+        if lead not in REQUEST_TYPES:
+            # skip to the next plausible start
+            i = 1
+            while i < len(buf) and buf[i] not in _SPLIT_STARTS:
+                i += 1
+            garbage = Garbage(bytes(buf[:i]))
+            del buf[:i]
+            return garbage
+        n = request_length(buf)
+        if n is None or n > len(buf):
+            return None
+        if n == -1:
+            n = len(buf)
+        telegram = bytes(buf[:n])
+        del buf[:n]
+        return telegram
+
+    def feed(self, data: bytes) -> list[object]:
+        """Receive ``data`` and return every event it completes."""
+        self.receive_data(data)
         out: list[object] = []
-        while buf:
-            lead = buf[0]
-            if lead == NXT_SERVER_LINK_QUERY:
-                del buf[0]
-                out.append(LinkTypeQuery())
-                continue
-            if lead == NXT_SERVER_CLOSE:
-                del buf[0]
-                out.append(CloseRequest())
-                continue
-            if lead not in REQUEST_TYPES:
-                # skip to the next plausible start
-                i = 1
-                while i < len(buf) and buf[i] not in _SPLIT_STARTS:
-                    i += 1
-                out.append(Garbage(bytes(buf[:i])))
-                del buf[:i]
-                continue
-            n = request_length(buf)
-            if n is None:
-                break
-            if n == -1 or n > len(buf):
-                if n == -1:
-                    n = len(buf)
-                else:
-                    break
-            out.append(bytes(buf[:n]))
-            del buf[:n]
+        while (event := self.next_event()) is not None:
+            out.append(event)
         return out
 
     @property

@@ -304,23 +304,24 @@ class ReplyScanner:
         """The next reply to ``opcode`` whose length fits ``bounds`` (success) or 3..max (error), or None."""
         lo, hi = bounds
         buf = self._buf
+        marker = bytes((TelegramType.REPLY, opcode))
         while len(buf) >= 2:
             length = buf[0] | buf[1] << 8
-            if not 3 <= length <= hi:
-                del buf[0]
-                self.dropped += 1
-                continue
-            if len(buf) < 5:
-                return None
-            if buf[2] != TelegramType.REPLY or buf[3] != opcode or (buf[4] == 0 and length < lo):
-                del buf[0]
-                self.dropped += 1
-                continue
-            if len(buf) < 2 + length:
-                return None
-            reply = bytes(buf[2: 2 + length])
-            del buf[: 2 + length]
-            return reply
+            if 3 <= length <= hi:
+                if len(buf) < 5:
+                    return None
+                if buf[2] == TelegramType.REPLY and buf[3] == opcode and not (buf[4] == 0 and length < lo):
+                    if len(buf) < 2 + length:
+                        return None
+                    reply = bytes(buf[2: 2 + length])
+                    del buf[: 2 + length]
+                    return reply
+            # No reply to ``opcode`` starts here.  One can only start two bytes before a "02 op": jump to the next
+            # (at C speed: a departed client's backlog can be hundreds of KiB), keeping a tail that may begin one.
+            j = buf.find(marker, 3)
+            skip = j - 2 if j >= 0 else max(1, len(buf) - 3)
+            del buf[:skip]
+            self.dropped += skip
         return None
 
 

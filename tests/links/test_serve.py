@@ -462,3 +462,120 @@ def test_a_client_that_does_not_read_meets_back_pressure_and_loses_nothing(brick
         finally:
             sock.close()
     assert server.errors == 0
+
+
+def test_one_read_cannot_make_the_server_hold_more_than_out_high_and_one_reply(brick):
+    """A single 64 KiB read of OpenRead / Read(65 529) / Close triples would be ~100 MB of replies: the server takes
+    requests only while less than OUT_HIGH waits, so it holds OUT_HIGH plus one reply, and answers the rest once the
+    client reads."""
+    from emulator.serve import OUT_HIGH
+
+    size = 60000
+    status, handle = brick.loader.open_write("big.txt", size, "internal")
+    assert status == 0
+    brick.loader.write(handle, bytes(size))
+    brick.loader.close(handle)
+    triple = b"".join(bt_frame(m.encode()) for m in (codec.OpenRead(filename="big.txt"),
+                                                       codec.Read(handle=0, count=65529), codec.Close(handle=0)))
+    n = 40
+    with Server(brick, tcp=("127.0.0.1", 0), link="none") as server:
+        sock = socket.socket()
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect(server.address("tcp"))
+        try:
+            client = _wait_for(lambda: server._endpoints["tcp"].client, what="the server to accept us")
+            client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)
+            sock.sendall(triple * n)  # 2.6 MB of replies to 1.6 KB of requests, in one read
+            _wait_for(lambda: client.held, what="the server to hold the client")
+            peak = len(client.out)
+            assert peak < OUT_HIGH + 65536
+            got = []
+            for _ in range(3 * n):
+                head = _recv_exactly(sock, 2)
+                got.append(_recv_exactly(sock, head[0] | head[1] << 8)[:3])
+                peak = max(peak, len(client.out))
+            # every answer, in order (the Read hits the end of the 60 000-byte file: status 0x85, data still sent)
+            assert got == [b"\x02\x80\x00", b"\x02\x82\x85", b"\x02\x84\x00"] * n
+            assert peak < OUT_HIGH + 65536
+        finally:
+            sock.close()
+    assert server.errors == 0
+
+
+def test_nxt_server_back_pressure_keeps_the_telegrams_whole(brick):
+    """nxt-server has no framing: a request cut by a read boundary while the client is held must wait for its other
+    half (not be answered as short after 50 ms), so every request is answered correctly once the client reads."""
+    n = 12000
+    request = codec.ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=50).encode()  # within the USB limit
+    with Server(brick, nxt_server=("127.0.0.1", 0), link="none") as server:
+        sock = socket.socket()
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect(server.address("nxt_server"))
+        try:
+            client = _wait_for(lambda: server._endpoints["nxt_server"].client, what="the server to accept us")
+            client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)
+            writer = threading.Thread(target=sock.sendall, args=(request * n,))
+            writer.start()
+            _wait_for(lambda: client.held, what="back-pressure")
+            time.sleep(0.2)  # longer than the 50 ms after which a lone partial telegram is answered as short
+            reply_len = 9 + 50
+            data = _recv_exactly(sock, n * reply_len, timeout_s=30)
+            writer.join(10)
+        finally:
+            sock.close()
+    replies = [data[i:i + reply_len] for i in range(0, len(data), reply_len)]
+    bad = [r[:3].hex() for r in replies if r[:3] != b"\x02\x94\x00"]
+    assert not bad, bad[:5]
+    assert brick.command.stats["short"] == 0 and brick.command.stats["unknown_opcode"] == 0
+    assert server.errors == 0
+
+
+def test_a_held_client_does_not_make_a_newcomer_drain_it(brick):
+    """A second client arriving while the first is held is refused without reading the first one's requests."""
+    from emulator.serve import OUT_HIGH
+
+    with Server(brick, tcp=("127.0.0.1", 0), link="none") as server:
+        first = socket.socket()
+        first.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        first.connect(server.address("tcp"))
+        try:
+            client = _wait_for(lambda: server._endpoints["tcp"].client, what="the server to accept us")
+            client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)
+            frame = bt_frame(codec.ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=64).encode())
+            writer = threading.Thread(target=first.sendall, args=(frame * 20000,), daemon=True)
+            writer.start()
+            _wait_for(lambda: client.held, what="back-pressure")
+            with pytest.raises(LinkClosed, match="busy serving"):
+                with open_transport(f"tcp://{server.endpoints['tcp']}") as second:
+                    second.request(b"\x01\x88", timeout_s=2.0)
+            assert len(client.out) < OUT_HIGH + 64 * 1024 and client.alive
+        finally:
+            first.close()
+
+
+def test_a_pty_nobody_reads_drops_its_oldest_output_and_serves_the_next_client(brick):
+    """The server holds the pty's slave open and cannot tell that a client left: it never stops reading it, and
+    keeps at most OUT_HIGH of unread output (the oldest goes), so the next client is answered at once."""
+    from emulator.serve import OUT_HIGH
+
+    frame = bt_frame(codec.ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=64).encode())
+    with Server(brick, pty=True, link="none", log=open(os.devnull, "w")) as server:  # noqa: SIM115
+        path = server.endpoints["pty"]
+        fd = os.open(path, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        import tty
+
+        tty.setraw(fd)
+        client = server._endpoints["pty"].client
+        sent, deadline = 0, time.monotonic() + 20
+        while client.dropped_out == 0:  # a client that writes and never reads
+            assert time.monotonic() < deadline, f"no output dropped after {sent} requests"
+            try:
+                os.write(fd, frame)
+                sent += 1
+            except BlockingIOError:
+                time.sleep(0.001)
+        os.close(fd)
+        assert len(client.out) <= OUT_HIGH
+        with open_transport(f"serial://{path}") as t:  # behind up to OUT_HIGH of stale replies, which it skips
+            reply = t.request(codec.GetOutputState(port=1).encode(), timeout_s=5.0)
+        assert codec.decode_reply(reply, "GetOutputState").port == 1

@@ -8,6 +8,8 @@ import socket
 import tty
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hil.errors import DeviceNotFound, LinkError
 from hil.transports import open_transport
@@ -170,3 +172,54 @@ def test_url_errors(monkeypatch):
     monkeypatch.delattr(socket, "AF_BLUETOOTH", raising=False)
     with pytest.raises(LinkError, match="no socket.AF_BLUETOOTH.*serial:///dev/tty.NXT-DevB-1"):
         open_transport("bt://00:16:53:01:02:03")
+
+
+def _bytewise_next_reply(buf: bytearray, opcode: int, bounds: tuple[int, int]) -> tuple[bytes | None, int]:
+    """The scanner's rule applied one byte at a time (the reference the jumping scanner must agree with)."""
+    lo, hi = bounds
+    dropped = 0
+    while len(buf) >= 2:
+        length = buf[0] | buf[1] << 8
+        if 3 <= length <= hi:
+            if len(buf) < 5:
+                return None, dropped
+            if buf[2] == 0x02 and buf[3] == opcode and not (buf[4] == 0 and length < lo):
+                if len(buf) < 2 + length:
+                    return None, dropped
+                reply = bytes(buf[2:2 + length])
+                del buf[:2 + length]
+                return reply, dropped
+        del buf[0]
+        dropped += 1
+    return None, dropped
+
+
+@settings(max_examples=300)
+@given(st.lists(st.one_of(st.binary(max_size=12),
+                          st.sampled_from([bt_frame(bytes.fromhex("028800" + "7c011d01")),  # GetFirmwareVersion
+                                           bt_frame(bytes.fromhex("0288ec")),  # an error reply
+                                           bt_frame(bytes.fromhex("02060001")),  # another opcode
+                                           bytes.fromhex("0288"), bytes.fromhex("0500"), bytes.fromhex("02")])),
+                max_size=30),
+       st.integers(min_value=1, max_value=8))
+def test_the_scanner_jumps_to_the_same_replies_as_a_bytewise_scan(pieces, chunk):
+    stream = b"".join(pieces)
+    fast, ref = ReplyScanner(), bytearray()
+    got_fast, got_ref, ref_dropped = [], [], 0
+    for i in range(0, len(stream), chunk):  # arriving in chunks: a reply may be split anywhere
+        part = stream[i:i + chunk]
+        fast.feed(part)
+        ref += part
+        while (r := fast.next_reply(0x88, (7, 7))) is not None:
+            got_fast.append(r)
+        while True:
+            r, d = _bytewise_next_reply(ref, 0x88, (7, 7))
+            ref_dropped += d
+            if r is None:
+                break
+            got_ref.append(r)
+    assert got_fast == got_ref
+    # the jumping scanner may drop bytes sooner (it sees that no reply can start there without more data) — what it
+    # keeps is the tail of what the bytewise scan keeps, and every byte is accounted for
+    assert bytes(ref).endswith(bytes(fast._buf))
+    assert fast.dropped + len(fast._buf) == ref_dropped + len(ref)
