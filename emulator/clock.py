@@ -61,8 +61,6 @@ class RealTimeClock:
     def __init__(self, brick: Tickable, max_burst: int = 200) -> None:
         self.brick = brick
         self.max_burst = max_burst
-        #: the wall clock read (``time.perf_counter``, looked up when the clock is made)
-        self.wall = time.perf_counter
         self.dropped_ms = 0
         self.active = False
         self._start = 0.0
@@ -78,6 +76,11 @@ class RealTimeClock:
 
     def monotonic(self) -> float:
         return self.brick.now_ms / 1000.0
+
+    @staticmethod
+    def wall() -> float:
+        """The wall clock the ticks are paced to (``time.perf_counter``, looked up at each call)."""
+        return time.perf_counter()
 
     def sleep(self, seconds: float) -> None:
         if seconds > 0:

@@ -190,6 +190,7 @@ class FaultySocket:
     # -- outgoing -----------------------------------------------------------------------------------------
     def sendall(self, data: bytes) -> None:
         with self._lock:
+            self.sock.settimeout(self._timeout)  # the caller's write timeout reaches the real socket
             for delay, piece in self.to_brick.apply(bytes(data)):
                 if delay > 0:
                     time.sleep(delay)
@@ -312,6 +313,8 @@ def inject(transport: Transport, to_brick: FaultPlan = CLEAN, to_host: FaultPlan
         transport._sock = FaultySocket(transport._sock, out, back)  # type: ignore[attr-defined]
     elif getattr(transport, "_port", None) is not None:
         transport._port = FaultySerialPort(transport._port, out, back)  # type: ignore[attr-defined]
+        # the wrapper holds delayed bytes the real fd no longer shows: wait through its timeout, not select()
+        transport._fd = None  # type: ignore[attr-defined]
     else:
         raise TypeError(f"{transport!r} has no byte stream to inject faults into; use FaultyTransport")
     return out, back

@@ -388,8 +388,14 @@ class SocketStreamMixin:
         try:
             self._sock.sendall(data)
         except TimeoutError:
-            raise LinkClosed(f"{self.url}: the peer has not taken the request for {self.write_timeout_s:g} s",
-                             self.url) from None
+            # part of the frame may be out: the stream is torn, so the link is closed rather than left to mislead
+            self._closed = True
+            try:
+                self._sock.close()
+            except OSError:
+                pass
+            raise LinkClosed(f"{self.url}: the peer has not taken the request for {self.write_timeout_s:g} s; "
+                             "link closed", self.url) from None
 
     def _raw_read(self, timeout_s: float) -> bytes:
 

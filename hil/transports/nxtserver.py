@@ -69,7 +69,7 @@ class NxtServerTransport(SocketStreamMixin, Transport):
 
     def _write(self, telegram: bytes) -> None:
         self._drain()
-        self._sock.sendall(telegram)
+        self._raw_write(telegram)
 
     def _read_reply(self, opcode: int, bounds: tuple[int, int], deadline: float) -> bytes | None:
         buf = self._buf

@@ -15,7 +15,10 @@ from ..errors import DeviceNotFound, LinkClosed
 from ._url import after_scheme, query
 from .base import FramedStreamTransport
 
-__all__ = ["SerialTransport", "transport_class"]
+__all__ = ["SerialTransport", "transport_class", "WRITE_TIMEOUT_S"]
+
+#: how long a write may wait for a device that takes no data (then the link counts as failed and is closed)
+WRITE_TIMEOUT_S = 5.0
 
 
 class SerialTransport(FramedStreamTransport):
@@ -28,6 +31,7 @@ class SerialTransport(FramedStreamTransport):
             raise DeviceNotFound(f"{url!r}: no device; use serial:///dev/rfcomm0 or serial://COM5", url)
         baud = baudrate or int(query(url).get("baudrate", 115200))
         try:
+            serial_kw.setdefault("write_timeout", WRITE_TIMEOUT_S)
             self._port = pyserial.serial_for_url(self.path, baudrate=baud, timeout=0, **serial_kw)
         except (pyserial.SerialException, OSError, ValueError) as exc:
             raise DeviceNotFound(
@@ -43,6 +47,11 @@ class SerialTransport(FramedStreamTransport):
     def _raw_write(self, data: bytes) -> None:
         try:
             self._port.write(data)  # blocks until the kernel has it; no tcdrain: the reply is the acknowledgement
+        except pyserial.SerialTimeoutException:
+            self._closed = True  # part of the frame may be out: a torn stream is closed, not reused
+            self._port.close()
+            raise LinkClosed(f"{self.url}: the device has not taken the request for "
+                             f"{self._port.write_timeout:g} s; link closed", self.url) from None
         except pyserial.SerialException as exc:
             raise LinkClosed(f"{self.url}: write failed: {exc}", self.url) from exc
 

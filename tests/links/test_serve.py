@@ -567,13 +567,15 @@ def test_a_pty_nobody_reads_drops_its_oldest_output_and_serves_the_next_client(b
         tty.setraw(fd)
         client = server._endpoints["pty"].client
         sent, deadline = 0, time.monotonic() + 20
-        while client.dropped_out == 0:  # a client that writes and never reads
+        while client.dropped_out == 0:  # a client that writes whole requests and never reads
             assert time.monotonic() < deadline, f"no output dropped after {sent} requests"
-            try:
-                os.write(fd, frame)
-                sent += 1
-            except BlockingIOError:
-                time.sleep(0.001)
+            view = memoryview(frame)
+            while view:  # a torn last frame would swallow the next client's first request, as on any stream
+                try:
+                    view = view[os.write(fd, view):]
+                except BlockingIOError:
+                    time.sleep(0.001)
+            sent += 1
         os.close(fd)
         assert len(client.out) <= OUT_HIGH
         with open_transport(f"serial://{path}") as t:  # behind up to OUT_HIGH of stale replies, which it skips

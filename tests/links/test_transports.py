@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+import tty
 
 import pytest
 from links_helpers import Wrapped, open_case
@@ -135,29 +136,72 @@ def test_concurrent_callers_are_serialised(transport):
     assert not errors
 
 
-def test_a_peer_that_never_reads_fails_the_write_clearly():
+@pytest.mark.parametrize("scheme", ["tcp", "nxt-server"])
+def test_a_peer_that_never_reads_fails_the_write_clearly(scheme):
     """The drain before each request leaves the socket non-blocking; a full send buffer must wait, and a peer that
-    does not read for ``write_timeout_s`` fails the link with a message that says so (not EAGAIN)."""
+    does not read for ``write_timeout_s`` fails — and closes — the link with a message that says so (not EAGAIN)."""
     import socket
 
     from hil.transports import open_transport
 
     listener = socket.create_server(("127.0.0.1", 0))
     listener.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # the accepted peer's window: no room to hide
+    port = listener.getsockname()[1]
     try:
-        t = open_transport(f"tcp://127.0.0.1:{listener.getsockname()[1]}")
-        peer, _ = listener.accept()  # accepted, never read
+        if scheme == "nxt-server":  # answer the link-type query, then never read again
+            import threading
+
+            def answer():
+                peer, _ = listener.accept()
+                peer.recv(1)
+                peer.sendall(b"usb")
+                accepted.append(peer)
+
+            accepted: list = []
+            th = threading.Thread(target=answer)
+            th.start()
+            t = open_transport(f"nxt-server://127.0.0.1:{port}")
+            th.join(5)
+            peer = accepted[0]
+        else:
+            t = open_transport(f"tcp://127.0.0.1:{port}")
+            peer, _ = listener.accept()  # accepted, never read
         try:
             t.write_timeout_s = 0.2
             t._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
             telegram = codec.MessageWrite(inbox=0, message=b"x" * 57 + b"\0").encode(reply=False)
             start = time.monotonic()
-            with pytest.raises(LinkClosed, match="has not taken the request for 0.2 s"):
+            with pytest.raises(LinkClosed, match="has not taken the request for 0.2 s; link closed"):
                 for _ in range(20_000):
                     t.send(telegram)
             assert time.monotonic() - start < 5.0
+            assert t.closed  # a torn stream is not reused
+            with pytest.raises(LinkClosed, match="is closed"):
+                t.send(telegram)
         finally:
             t.close()
             peer.close()
     finally:
         listener.close()
+
+
+def test_a_serial_device_that_takes_nothing_fails_the_write_clearly():
+    import os
+
+    from hil.transports import open_transport
+
+    master, slave = os.openpty()  # nobody reads the master: the pty's buffer fills
+    try:
+        tty.setraw(slave)
+        t = open_transport(f"serial://{os.ttyname(slave)}", write_timeout=0.2)
+        try:
+            telegram = codec.MessageWrite(inbox=0, message=b"x" * 57 + b"\0").encode(reply=False)
+            with pytest.raises(LinkClosed, match="has not taken the request for 0.2 s; link closed"):
+                for _ in range(20_000):
+                    t.send(telegram)
+            assert t.closed
+        finally:
+            t.close()
+    finally:
+        os.close(master)
+        os.close(slave)

@@ -113,7 +113,19 @@ def pin(pids: list[int], cpus: set[int]) -> None:
                 pass
 
 
-_SPIN = "import os\nos.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))\nwhile True:\n    pass\n"
+# A spinner dies with its parent (PR_SET_PDEATHSIG on Linux; and it checks, in case the parent went first).
+_SPIN = """\
+import ctypes, os, signal, sys
+parent = int(sys.argv[1])
+try:
+    ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+except (OSError, AttributeError):
+    pass
+os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+while os.getppid() == parent:
+    for _ in range(100000):
+        pass
+"""
 
 
 class KeepAwake:
@@ -127,10 +139,14 @@ class KeepAwake:
 
     def __enter__(self) -> KeepAwake:
         if self.enabled:
-            for cpu in sorted(os.sched_getaffinity(0)):
-                proc = subprocess.Popen([sys.executable, "-c", _SPIN])
-                os.sched_setaffinity(proc.pid, {cpu})
-                self.procs.append(proc)
+            try:
+                for cpu in sorted(os.sched_getaffinity(0)):
+                    proc = subprocess.Popen([sys.executable, "-c", _SPIN, str(os.getpid())])
+                    self.procs.append(proc)
+                    os.sched_setaffinity(proc.pid, {cpu})
+            except BaseException:
+                self.__exit__()
+                raise
         return self
 
     def __exit__(self, *exc) -> None:

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
+import sys
 import time
 from functools import partial
 
@@ -99,6 +101,7 @@ def parse_placements(text: str) -> list[str]:
 
 
 def main(argv=None) -> int:
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(143))  # SIGTERM unwinds: children are stopped
     cpus = sorted(os.sched_getaffinity(0))
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--number", type=int, default=2000, help="round trips per repeat")
@@ -151,7 +154,7 @@ def main(argv=None) -> int:
         finally:
             pin([0], all_cpus)
     print(f"worst best-p50 ratio {worst:.2f} (target ≤ 2.00): {'PASS' if worst <= 2.0 else 'FAIL'}")
-    return 0
+    return 0 if worst <= 2.0 else 1
 
 
 if __name__ == "__main__":
