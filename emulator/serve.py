@@ -909,6 +909,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed of the brick")
     p.add_argument("--trace", metavar="FILE", help="append every telegram in and out as JSON lines")
     p.add_argument("--ready-file", metavar="PATH", help="write the endpoints as JSON once they listen")
+    p.add_argument("--exit-with-parent", action="store_true",
+                   help="stop (cleanly, flash flushed) when the process that started this one is gone, even if it "
+                        "was killed without a chance to stop it (what ServedProcess passes)")
     return p
 
 
@@ -964,8 +967,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"nxt-hil emulate: {name} {where} (link model {server.link_models[name]})", file=sys.stderr)
         if args.ready_file:
             write_ready(args.ready_file, server.endpoints)
+        parent = os.getppid()
         while not stop.wait(0.5):
-            pass
+            if args.exit_with_parent and os.getppid() != parent:  # orphaned: re-parented to init or a subreaper
+                print("nxt-hil emulate: the parent process is gone; stopping", file=sys.stderr)
+                break
     finally:
         server.stop()
         brick.close()
@@ -996,7 +1002,8 @@ class ServedProcess:
         self.ready_file = Path(self._dir.name) / "ready.json"
         self._log_path = Path(self._dir.name) / "serve.log"
         self._log_file = open(self._log_path, "wb")  # noqa: SIM115 - closed in stop()
-        self.args = [sys.executable, "-m", "emulator.serve", *args, "--ready-file", str(self.ready_file)]
+        self.args = [sys.executable, "-m", "emulator.serve", *args, "--ready-file", str(self.ready_file),
+                     "--exit-with-parent"]
         self.returncode: int | None = None
         self._endpoints: dict[str, str] | None = None
         self._deadline = time.monotonic() + ready_timeout_s

@@ -581,3 +581,31 @@ def test_a_pty_nobody_reads_drops_its_oldest_output_and_serves_the_next_client(b
         with open_transport(f"serial://{path}") as t:  # behind up to OUT_HIGH of stale replies, which it skips
             reply = t.request(codec.GetOutputState(port=1).encode(), timeout_s=5.0)
         assert codec.decode_reply(reply, "GetOutputState").port == 1
+
+
+def test_a_served_emulator_stops_when_its_parent_is_killed(tmp_path):
+    """ServedProcess passes --exit-with-parent: a test run killed with SIGKILL leaves no emulator behind."""
+    script = tmp_path / "parent.py"
+    pid_file = tmp_path / "child.pid"
+    script.write_text(
+        "import os, sys\n"
+        "from emulator.serve import ServedProcess\n"
+        "sp = ServedProcess('--tcp', '127.0.0.1:0')\n"
+        f"open({str(pid_file)!r}, 'w').write(str(sp.proc.pid))\n"
+        "os.kill(os.getpid(), 9)\n", encoding="utf-8")
+    parent = subprocess.run([sys.executable, str(script)], cwd=ROOT, timeout=60)
+    assert parent.returncode == -signal.SIGKILL
+    child = int(pid_file.read_text())
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break  # gone (reaped by init)
+        with open(f"/proc/{child}/stat") as f:  # a zombie waiting for init to reap it counts as gone
+            if f.read().split(")")[-1].split()[0] == "Z":
+                break
+        time.sleep(0.05)
+    else:
+        os.kill(child, signal.SIGKILL)
+        raise AssertionError("the served emulator outlived its SIGKILLed parent by 10 s")

@@ -33,8 +33,9 @@ def serve(ready_file: str) -> None:
     with open(tmp, "w") as f:
         json.dump({"pty": os.ttyname(slave), "tcp": f"{host}:{port}"}, f)
     os.replace(tmp, ready_file)
-    while True:
-        for key, _ in sel.select():
+    parent = os.getppid()
+    while os.getppid() == parent:  # the benchmark that started this echo is gone (even SIGKILLed): stop
+        for key, _ in sel.select(1.0):
             if key.data == "listen":
                 conn, _ = listener.accept()
                 conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
