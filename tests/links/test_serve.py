@@ -52,6 +52,22 @@ def _wait_for(predicate, timeout_s: float = 5.0, what: str = "condition"):
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
+def _unread_client(server, endpoint: str) -> tuple[socket.socket, object]:
+    """A client socket with small buffers on both sides of the connection, so replies it leaves unread reach the
+    server's own queue at once instead of the kernel's autotuned buffers; (the socket, the server's _Client)."""
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    try:
+        sock.connect(server.address(endpoint))
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        client = _wait_for(lambda: server._endpoints[endpoint].client, what="the server to accept us")
+        client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)
+    except BaseException:
+        sock.close()
+        raise
+    return sock, client
+
+
 @pytest.mark.parametrize("kind,scheme", [("tcp", "tcp"), ("nxt_server", "nxt-server")])
 def test_second_client_is_refused_clearly(brick, kind, scheme):
     with Server(brick, **{kind: ("127.0.0.1", 0)}) as server:
@@ -415,13 +431,8 @@ def test_a_client_that_does_not_read_meets_back_pressure_and_loses_nothing(brick
     counts = [1 + i % 64 for i in range(n)]  # ReadIOMap replies of 10..73 bytes: the order shows in the lengths
     frames = [bt_frame(codec.ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=c).encode()) for c in counts]
     with Server(brick, tcp=("127.0.0.1", 0), link="none") as server:
-        sock = socket.socket()
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # fills long before the replies are all out
-        sock.connect(server.address("tcp"))
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock, client = _unread_client(server, "tcp")
         try:
-            client = _wait_for(lambda: server._endpoints["tcp"].client, what="the server to accept us")
-            client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)  # no kernel autotuning to absorb it
             sent = 0
             sock.setblocking(False)
             deadline = time.monotonic() + 20
@@ -479,12 +490,8 @@ def test_one_read_cannot_make_the_server_hold_more_than_out_high_and_one_reply(b
                                                        codec.Read(handle=0, count=65529), codec.Close(handle=0)))
     n = 40
     with Server(brick, tcp=("127.0.0.1", 0), link="none") as server:
-        sock = socket.socket()
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        sock.connect(server.address("tcp"))
+        sock, client = _unread_client(server, "tcp")
         try:
-            client = _wait_for(lambda: server._endpoints["tcp"].client, what="the server to accept us")
-            client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)
             sock.sendall(triple * n)  # 2.6 MB of replies to 1.6 KB of requests, in one read
             _wait_for(lambda: client.held, what="the server to hold the client")
             peak = len(client.out)
@@ -508,12 +515,8 @@ def test_nxt_server_back_pressure_keeps_the_telegrams_whole(brick):
     n = 12000
     request = codec.ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=50).encode()  # within the USB limit
     with Server(brick, nxt_server=("127.0.0.1", 0), link="none") as server:
-        sock = socket.socket()
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        sock.connect(server.address("nxt_server"))
+        sock, client = _unread_client(server, "nxt_server")
         try:
-            client = _wait_for(lambda: server._endpoints["nxt_server"].client, what="the server to accept us")
-            client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)
             writer = threading.Thread(target=sock.sendall, args=(request * n,))
             writer.start()
             _wait_for(lambda: client.held, what="back-pressure")
@@ -535,12 +538,8 @@ def test_a_held_client_does_not_make_a_newcomer_drain_it(brick):
     from emulator.serve import OUT_HIGH
 
     with Server(brick, tcp=("127.0.0.1", 0), link="none") as server:
-        first = socket.socket()
-        first.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        first.connect(server.address("tcp"))
+        first, client = _unread_client(server, "tcp")
         try:
-            client = _wait_for(lambda: server._endpoints["tcp"].client, what="the server to accept us")
-            client.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8192)
             frame = bt_frame(codec.ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=64).encode())
             writer = threading.Thread(target=first.sendall, args=(frame * 20000,), daemon=True)
             writer.start()
