@@ -213,6 +213,7 @@ class _Client:
         # held: OUT_HIGH of output or MAX_OWED answers wait, so no more requests are taken from the decoder/splitter
         # (and the socket is not read) until the client has read some; a timer then takes the rest (Server._resume)
         self.held = False
+        self.resuming = False  # un-held, the requests already received not yet taken: do not read more before
         self.dropped_out = 0  # pty: bytes of unread output dropped beyond OUT_HIGH
         # one slot per answer still owed, in the order the requests arrived: [payload or None until it is due]
         self.slots: deque[list] = deque()
@@ -565,7 +566,7 @@ class Server:
         peer_text = f"{peer[0]}:{peer[1]}"
         current = ep.client
         while current is not None and current.alive and current.sock is not None and _readable(current.sock):
-            if current.held:  # its input waits on back-pressure: only ask whether it has left
+            if current.held or current.resuming:  # its input waits on back-pressure: only ask whether it has left
                 try:
                     gone = current.sock.recv(1, socket.MSG_PEEK) == b""
                 except (BlockingIOError, InterruptedError):
@@ -650,6 +651,8 @@ class Server:
             self._note(f"on_disconnect({link!r}) raised {type(exc).__name__}: {exc}")
 
     def _receive(self, client: _Client) -> None:
+        if client.held or client.resuming:
+            return  # what it sent stays in its socket until the requests already received are taken
         try:
             data = client.read()
         except (BlockingIOError, InterruptedError):
@@ -761,6 +764,7 @@ class Server:
 
     def _resume(self, client: _Client) -> None:
         """A held client has read enough: take the requests already received, then read its socket again."""
+        client.resuming = False
         if not client.alive or client.held:
             return
         if client.decoder is not None:
@@ -855,6 +859,7 @@ class Server:
             return
         if client.held and len(client.out) < OUT_HIGH // 2 and len(client.slots) < MAX_OWED // 2:
             client.held = False  # room again (with hysteresis): take what was received, on the loop's next pass
+            client.resuming = True
             self._schedule(time.monotonic(), lambda: self._resume(client))
         self._interest(client)
 
@@ -863,10 +868,16 @@ class Server:
         if not client.alive or self._sel is None:
             return
         events = (0 if client.held else selectors.EVENT_READ) | (selectors.EVENT_WRITE if client.out else 0)
-        if events and events != client.events:  # a selector syscall only when the interest changes
-            client.events = events
-            fileobj = client.sock if client.sock is not None else client.fd
+        if events == client.events:  # a selector syscall only when the interest changes
+            return
+        fileobj = client.sock if client.sock is not None else client.fd
+        if events == 0:  # held with nothing to write (its answers wait on latency timers): out of the selector
+            self._sel.unregister(fileobj)
+        elif client.events == 0:
+            self._sel.register(fileobj, events, ("client", client, self))
+        else:
             self._sel.modify(fileobj, events, ("client", client, self))
+        client.events = events
 
     # -- tracing and notes --------------------------------------------------------------------------------------
     def _now_ms(self) -> float:

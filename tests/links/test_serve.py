@@ -427,7 +427,7 @@ def test_a_client_that_does_not_read_meets_back_pressure_and_loses_nothing(brick
     holds more than OUT_HIGH plus the replies to one read)."""
     from emulator.serve import _READ_CHUNK, OUT_HIGH
 
-    n = 12000
+    n = 24000  # ~1 MB of replies: more than OUT_HIGH plus whatever the kernel's buffers take
     counts = [1 + i % 64 for i in range(n)]  # ReadIOMap replies of 10..73 bytes: the order shows in the lengths
     frames = [bt_frame(codec.ReadIOMap(module_id=int(ModuleId.OUTPUT), offset=0, count=c).encode()) for c in counts]
     with Server(brick, tcp=("127.0.0.1", 0), link="none") as server:
@@ -449,7 +449,7 @@ def test_a_client_that_does_not_read_meets_back_pressure_and_loses_nothing(brick
             # (a loaded server may leave every request in its socket's receive buffer first; the replies are still
             # more than OUT_HIGH, so it stops reading us before it has answered them all)
             _wait_for(lambda: len(client.out) >= OUT_HIGH and not client.events & 1,
-                      what=f"back-pressure ({sent} sent, {len(client.out)} bytes queued)")
+                      what=f"back-pressure ({sent} sent)")
             peak = len(client.out)
             # beyond OUT_HIGH: at most the replies to the requests of one read
             one_read = _READ_CHUNK // min(map(len, frames)) * (2 + 9 + max(counts))
@@ -608,3 +608,34 @@ def test_a_served_emulator_stops_when_its_parent_is_killed(tmp_path):
     else:
         os.kill(child, signal.SIGKILL)
         raise AssertionError("the served emulator outlived its SIGKILLed parent by 10 s")
+
+
+def test_a_client_held_on_latency_timers_is_not_read_either(brick):
+    """Under a latency model a client can owe MAX_OWED answers with nothing yet to write: it is then taken out of
+    the selector, so what it keeps sending stays in its socket, not in the server's decoder."""
+    from emulator.serve import MAX_OWED
+
+    n = 20000
+    frame = bt_frame(codec.GetOutputState(port=0).encode())
+    with Server(brick, tcp=("127.0.0.1", 0), link="usb") as server:  # ~2 ms per answer, in order
+        sock, client = _unread_client(server, "tcp")
+        try:
+            writer = threading.Thread(target=sock.sendall, args=(frame * n,), daemon=True)
+            writer.start()
+            _wait_for(lambda: client.held, what="the client to be held")
+            peak = 0
+            reply_len = len(bt_frame(codec.error_reply(BY_NAME["GetOutputState"], 0)))
+            got = 0
+            sock.settimeout(30)
+            while got < n * reply_len:
+                peak = max(peak, client.decoder.buffered)
+                chunk = sock.recv(65536)
+                assert chunk
+                got += len(chunk)
+            writer.join(10)
+            assert peak <= 65536 + len(frame)  # one read beyond the moment it was held, at most
+            assert len(client.slots) == 0 and brick.command.stats["replies_out"] >= n
+            assert MAX_OWED <= 256
+        finally:
+            sock.close()
+    assert server.errors == 0
