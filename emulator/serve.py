@@ -386,13 +386,18 @@ class Server:
     ``link_models`` tells what each endpoint got.
     ``trace`` (a path or a text file) receives one JSON line per telegram in and out.
     ``loop``: a :class:`ServeLoop` shared with other servers (default: one of its own, stopped with the server).
+    ``nxt_server_link``: what the nxt-server endpoint answers to the link-type query 0x98 ("usb" / "bluetooth"),
+    when not the latency model's link (a relay answers with its brick's).
     """
 
     def __init__(self, brick, pty: bool = False, tcp: tuple[str, int] | None = None,
                  nxt_server: tuple[str, int] | None = None, link: LinkSpec = "auto",
                  trace: str | IO[str] | None = None, realtime: bool = True, log: IO[str] | None = None,
-                 loop: ServeLoop | None = None):
+                 loop: ServeLoop | None = None, nxt_server_link: str | None = None):
         self.brick = brick
+        if nxt_server_link not in (None, "usb", "bluetooth"):
+            raise ValueError(f"nxt_server_link={nxt_server_link!r}: 'usb', 'bluetooth' or None (the latency model's)")
+        self._nxt_server_link = nxt_server_link
         self.models: dict[str, LinkModel] = resolve_links(link)
         self._want = {"pty": pty, "tcp": tcp, "nxt_server": nxt_server}
         self._trace_spec = trace
@@ -457,8 +462,9 @@ class Server:
             if self._want["tcp"]:
                 self._listen("tcp", "bt", "bluetooth", self._want["tcp"])
             if self._want["nxt_server"]:
-                # 0x98 is answered with the link the latency model stands for; "none" is no wire, say usb
-                link = "bluetooth" if self.models["nxt_server"].name == "bluetooth" else "usb"
+                # 0x98 is answered with the link the latency model stands for ("none" is no wire: usb), unless told
+                link = self._nxt_server_link or (
+                    "bluetooth" if self.models["nxt_server"].name == "bluetooth" else "usb")
                 self._listen("nxt_server", "nxt", link, self._want["nxt_server"])
         except BaseException:
             self._close_all()
@@ -698,7 +704,7 @@ class Server:
         decoder = client.decoder
         decoder.receive_data(data)
         while True:
-            if self._hold(client):
+            if self._hold(client) or self._stopping.is_set():
                 return
             try:
                 event = decoder.next_event()
@@ -734,7 +740,7 @@ class Server:
     def _nxt_server_events(self, client: _Client, data: bytes) -> None:
         splitter = client.splitter
         splitter.receive_data(data)
-        while not self._hold(client):
+        while not (self._hold(client) or self._stopping.is_set()):
             event = splitter.next_event()
             if event is None:
                 return

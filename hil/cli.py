@@ -423,7 +423,8 @@ def _load_trace(path: str) -> list[dict[str, Any]]:
             continue
         try:
             rec = json.loads(line)
-            if rec.get("dir") == "note":  # a remark of `trace proxy`, no telegram
+            if rec.get("dir") == "note":  # `trace proxy`: the request before it got no reply from the brick
+                out.append({"dir": "note", "text": str(rec.get("text", "")), "t_ms": float(rec.get("t_ms", 0.0))})
                 continue
             rec["dir"] = _DIRECTIONS.get(rec["dir"], rec["dir"])
             if rec["dir"] not in ("tx", "rx"):
@@ -461,7 +462,7 @@ def _trace(args: argparse.Namespace) -> int:
     records = _load_trace(args.trace)
     ignore = {f.strip() for f in args.ignore.split(",") if f.strip()}
     transport = _transport(args)
-    sent = same = differ = 0
+    sent = same = differ = skipped = 0
     try:
         clock, t0 = transport.clock, transport.clock.monotonic()
         i = 0
@@ -477,12 +478,16 @@ def _trace(args: argparse.Namespace) -> int:
             if not reply_wanted(tx):
                 transport.send(tx)
                 continue
-            expected = records[i]["data"] if i < len(records) and records[i]["dir"] == "rx" else None
-            i += expected is not None
+            following = records[i]["dir"] if i < len(records) else None
+            expected = records[i]["data"] if following == "rx" else None
+            i += following in ("rx", "note")
             try:
                 got = transport.request(tx)
             except Exception as exc:  # a time-out is a difference worth reporting, not a crash
                 got, err = None, exc
+            if following == "note":  # the recorded brick never answered it: nothing to compare with
+                skipped += 1
+                continue
             diffs = _compare(expected, got, ignore)
             if not diffs:
                 same += 1
@@ -495,7 +500,8 @@ def _trace(args: argparse.Namespace) -> int:
                 _out(f"  error: {err}")
     finally:
         transport.close()
-    _out(f"replayed {sent} requests: {same} replies identical, {differ} differ")
+    _out(f"replayed {sent} requests: {same} replies identical, {differ} differ"
+         + (f", {skipped} not compared (no reply was recorded)" if skipped else ""))
     return 1 if differ else 0
 
 
@@ -515,31 +521,33 @@ def _trace_proxy(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CliError(f"trace proxy: {exc}") from None
     _check_url(args.brick)
+    done = threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():  # Ctrl-C and SIGTERM are the normal stop, from the
+        previous = {sig: signal.signal(sig, lambda signum, frame: done.set())  # start until the motors are stopped
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        proxy = Proxy(args.brick, args.out, pty=args.pty or not (tcp or nxt), tcp=tcp, nxt_server=nxt,
-                      timeout_s=args.timeout)
-    except OSError as exc:
-        raise CliError(f"trace proxy: {exc}") from None
-    try:
-        for name, where in proxy.endpoints.items():
-            print(f"nxt-hil trace proxy: {name} {where} -> {args.brick}", file=sys.stderr)
-        if args.ready_file:
-            write_ready(args.ready_file, proxy.endpoints)
-        done = threading.Event()
-        previous = {}
-        if threading.current_thread() is threading.main_thread():  # Ctrl-C and SIGTERM are the normal stop
-            previous = {sig: signal.signal(sig, lambda signum, frame: done.set())
-                        for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
+            proxy = Proxy(args.brick, args.out, pty=args.pty or not (tcp or nxt), tcp=tcp, nxt_server=nxt,
+                          timeout_s=args.timeout)
+        except OSError as exc:
+            raise CliError(f"trace proxy: {exc}") from None
+        try:
+            for name, where in proxy.endpoints.items():
+                print(f"nxt-hil trace proxy: {name} {where} -> {args.brick}", file=sys.stderr)
+            for text in proxy.warnings:
+                print(f"nxt-hil trace proxy: warning: {text}", file=sys.stderr)
+            if args.ready_file:
+                write_ready(args.ready_file, proxy.endpoints)
             while not done.wait(0.2) and proxy.relay.failed is None:
                 pass
         finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+            proxy.close()
+            print(f"nxt-hil trace proxy: recorded {proxy.counts['tx']} requests and {proxy.counts['rx']} replies "
+                  f"to {args.out}", file=sys.stderr)
     finally:
-        proxy.close()
-        print(f"nxt-hil trace proxy: recorded {proxy.counts['tx']} requests and {proxy.counts['rx']} replies to "
-              f"{args.out}", file=sys.stderr)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if proxy.relay.failed is not None:
         print(f"nxt-hil: trace proxy: {proxy.relay.failed}", file=sys.stderr)
         return 1

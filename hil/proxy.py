@@ -10,9 +10,14 @@ time, so ``nxt-hil trace replay OUT --brick emu://`` replays a hardware session 
 other way round) and lists every reply that differs.
 
 On the way: a request the brick does not answer in ``timeout_s`` gets no reply (the client times out as it would
-on the brick; the record has the ``tx`` line only); a link that fails ends the relay (``failed`` says why). When
-the relay stops, the motors the client started are stopped as :class:`~hil.brick.Brick` stops its own.  The
-nxt-server endpoint answers the link-type query 0x98 with ``usb`` (the smaller limits, safe over either link).
+on the brick); one the brick's link cannot carry (a Bluetooth-framed client's 118-byte chunk to a USB brick, whose
+telegrams hold 64) is answered at once with status 0xC0 (direct) / 0x8A (system) so the client does not wait;
+either way the record has the ``tx`` line and a ``note`` instead of ``rx``, and ``trace replay`` leaves such a
+request out of the comparison. A link that fails ends the relay (``failed`` says why). When the relay stops, it
+takes no more requests, and the motors the client started are stopped as :class:`~hil.brick.Brick` stops its own.
+The nxt-server endpoint answers the link-type query 0x98 with the brick's link (nxt-python sizes its motor
+tolerances by it). ``emu://`` without ``clock=`` runs on the real-time clock here: a relayed brick has no client
+advancing its virtual time.
 """
 
 from __future__ import annotations
@@ -23,7 +28,10 @@ import threading
 import time
 from typing import IO, Any
 
+from nxt_proto import codec
+from nxt_proto.commands import COMMANDS
 from nxt_proto.constants import REQUEST_TYPES
+from nxt_proto.status import Status
 
 from .brick import Brick
 from .errors import LinkClosed, LinkError, LinkTimeout
@@ -45,11 +53,17 @@ class RelayBrick:
         self.requests = 0
         self.timeouts = 0
         self.failed: str | None = None  #: why the relay gave up (the brick's link failed), or None
+        self.stopping = threading.Event()  #: set by Proxy.close: requests still queued are not relayed
+
+    def _note(self, text: str) -> None:
+        if self.record is not None:
+            self.record("note", text.encode())
 
     def handle(self, telegram: bytes, link: str = "usb") -> bytes | None:
         with self.lock:
-            if self.failed is not None or len(telegram) < 2 or telegram[0] not in REQUEST_TYPES:
-                return None  # a brick drops what is not a request; after a failure nothing reaches one
+            if (self.failed is not None or self.stopping.is_set() or len(telegram) < 2
+                    or telegram[0] not in REQUEST_TYPES):
+                return None  # a brick drops what is not a request; after a failure or a stop nothing reaches one
             self.requests += 1
             if self.record is not None:
                 self.record("tx", telegram)
@@ -57,20 +71,32 @@ class RelayBrick:
                 reply = self.brick.relay(telegram, self.timeout_s)
             except LinkTimeout:
                 self.timeouts += 1
+                self._note(f"no reply from the brick within {self.timeout_s:g} s")
                 return None
             except (LinkClosed, LinkError, OSError) as exc:
                 self.failed = f"the brick's link failed: {exc}"
+                self._note(self.failed)
                 return None
             except ValueError as exc:  # a telegram the brick's link cannot carry (too long for USB, …)
-                if self.record is not None:
-                    self.record("note", f"not relayed: {exc}".encode())
-                return None
+                self._note(f"not relayed: {exc}")
+                return _refusal(telegram)
             if reply is not None and self.record is not None:
                 self.record("rx", reply)
             return reply
 
     def on_disconnect(self, link: str) -> None:
         """The client went away; the brick keeps its state (as a real brick does when its host vanishes)."""
+
+
+def _refusal(telegram: bytes) -> bytes | None:
+    """The answer to a request the brick's link cannot carry: the emulator's status for a telegram it cannot take
+    (0xC0 direct, 0x8A system; docs/deviations.md), or None for a no-reply type."""
+    if not codec.reply_wanted(telegram):
+        return None
+    system = bool(telegram[0] & 0x01)
+    cmd = COMMANDS.get((system, telegram[1]))
+    status = Status.UNDEFINED_ERROR if system else Status.OUT_OF_RANGE
+    return codec.error_reply(cmd, status) if cmd is not None else bytes((0x02, telegram[1], status))
 
 
 class Proxy:
@@ -94,14 +120,22 @@ class Proxy:
         self._t0 = time.monotonic()
         self._write_lock = threading.Lock()
         self.counts = {"tx": 0, "rx": 0}
+        if brick_url.startswith("emu://") and "clock=" not in brick_url and "brick" not in connect_kw:
+            brick_url += ("&" if "?" in brick_url else "?") + "clock=realtime"  # nobody else advances its time
         try:
             self.brick = connect(brick_url, **connect_kw)
         except BaseException:
             self._close_out()
             raise
         self.relay = RelayBrick(self.brick, self._record, timeout_s)
+        brick_link = "bluetooth" if getattr(self.brick.transport, "link", "usb") == "bluetooth" else "usb"
+        #: what the served endpoints cannot pass on: Bluetooth-framed clients (pty, tcp) may send 118-byte chunks
+        self.warnings: list[str] = []
+        if brick_link == "usb" and (pty or tcp):
+            self.warnings.append("the brick's link carries telegrams of at most 64 bytes; a Bluetooth-framed client "
+                                 "(pty/tcp) may send up to 118 — longer requests are answered 0xC0/0x8A and noted")
         self.server = Server(self.relay, pty=pty, tcp=tcp, nxt_server=nxt_server, link="none", realtime=False,
-                             log=log)
+                             log=log, nxt_server_link=brick_link)
         self._closed = False
         try:
             self.server.start()
@@ -132,8 +166,11 @@ class Proxy:
         if self._closed:
             return
         self._closed = True
+        self.relay.stopping.set()  # what the client still has queued is not relayed
         try:
             self.server.stop()
+        except TimeoutError:
+            pass  # the loop was inside one slow brick request; it takes nothing more and ends with the process
         finally:
             try:
                 with self.relay.lock:

@@ -214,10 +214,12 @@ def _drive(brick: Brick, port: int, pwm: int) -> None:
 def measure_command_delay_ms(brick: Brick, iomap: bool, n: int = DELAY_PROBES) -> float:
     """The link's part of the command delay [ms]: median over ``n`` dry I/O cycles as the loop makes them (gyro,
     counters, two SetOutputState of 0 % — the robot is still held) of the time from the brick answering the gyro
-    request (taken as half its round trip) to the second SetOutputState sent. On ``emu://`` the link model's
-    latency in virtual time (0 for ``link=none``, ~5.3 ms for usb); on a real link the host clock's view, where a
-    send returns once written."""
+    request (taken as half its round trip) to the second SetOutputState at the brick. On ``emu://`` the link model's
+    latency in virtual time (0 for ``link=none``, ~5.3 ms for usb; a send there spends its trip to the brick before
+    it returns); on a real link a send returns once written, so its trip to the brick — taken as half the gyro round
+    trip — is added (the discrete design tolerates only ±1.5–2 ms of delay error at 10 ms)."""
     clock = brick.clock
+    sends_arrive = is_emu(brick.url)
     out = []
     for _ in range(max(1, int(n))):
         t0 = clock.monotonic()
@@ -226,7 +228,8 @@ def measure_command_delay_ms(brick: Brick, iomap: bool, n: int = DELAY_PROBES) -
         read_counts(brick, iomap)
         _drive(brick, LEFT, 0)
         _drive(brick, RIGHT, 0)
-        out.append((clock.monotonic() - t0) - 0.5 * (t1 - t0))
+        half = 0.5 * (t1 - t0)
+        out.append((clock.monotonic() - t0) - half + (0.0 if sends_arrive else half))
     return float(np.median(out)) * 1000.0
 
 
@@ -282,15 +285,15 @@ def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
         t_io = clock.monotonic()
         gyro = int(brick.get_input_values(GYRO_PORT).raw_adc)
         left, right, n = read_counts(brick, bool(o["iomap"]))
-        if c.steps and c.steps % battery_every == 0:
-            c.set_battery_mv(brick.get_battery_level_mv())
-            n += 1
         rts += 1 + n
         dt = None if t_prev is None else t_io - t_prev
         t_prev = t_io
         pwm_l, pwm_r = c.step(gyro, left - left0, right - right0, dt_s=dt)
         _drive(brick, LEFT, pwm_l)
         _drive(brick, RIGHT, pwm_r)
+        if c.steps % battery_every == 0:  # after the drive: its round trip must not delay this period's command
+            c.set_battery_mv(brick.get_battery_level_mv())
+            rts += 1
         io_ms.append((clock.monotonic() - t_io) * 1000.0)
         rec.record(t_s=t_io - loop.t0, pitch_deg=plant.pitch_deg if plant is not None else math.nan,
                    pitch_est_deg=c.pitch_deg, wheel_angle_deg=plant.wheel_angle_deg if plant is not None else math.nan,

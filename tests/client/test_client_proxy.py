@@ -81,7 +81,7 @@ def test_relay_timeouts_failures_and_non_requests():
     seen = []
     timeout = RelayBrick(_FakeBrick(LinkTimeout(b"\x01\x88", "x://", 1.0)), lambda d, t: seen.append((d, t)))
     assert timeout.handle(b"\x01\x88") is None and timeout.timeouts == 1 and timeout.failed is None
-    assert seen == [("tx", b"\x01\x88")]  # the request is recorded; no reply line
+    assert seen == [("tx", b"\x01\x88"), ("note", b"no reply from the brick within 1 s")]  # no rx line
     broken = _FakeBrick(LinkClosed("usb: gone", "usb://"))
     relay = RelayBrick(broken)
     assert relay.handle(b"\x01\x88") is None and "the brick's link failed: usb: gone" in relay.failed
@@ -158,3 +158,49 @@ def test_nxt_python_through_the_proxy(tmp_path, backend):
     # nxt-python plays tones without a reply (0x80)
     assert [r["hex"][:4] for r in recs if r["dir"] == "tx"] == ["0188", "019b", "8003"]
     assert cli.main(["trace", "replay", str(out), "--brick", "emu://?seed=2", "--no-timing"]) == 0
+
+
+class _TooLong(_FakeBrick):
+    def relay(self, telegram, timeout_s=None):
+        self.calls += 1
+        raise ValueError("a USB telegram holds 2..64 bytes, got 121")
+
+
+def test_a_request_the_bricks_link_cannot_carry_is_refused_at_once_and_noted():
+    seen = []
+    relay = RelayBrick(_TooLong(), lambda d, t: seen.append((d, t)))
+    write = codec.Write(handle=0, data=bytes(115)).encode()
+    assert relay.handle(write) == b"\x02\x83\x8a\x00\x00\x00"  # system: 0x8A, the fixed payload zero-filled
+    assert relay.handle(codec.MessageWrite(inbox=0, message=b"x" * 58 + b"\0").encode()) == b"\x02\x09\xc0"
+    assert relay.handle(codec.Write(handle=0, data=bytes(115)).encode(reply=False)) is None
+    assert [d for d, _ in seen] == ["tx", "note", "tx", "note", "tx", "note"] and relay.failed is None
+    assert b"not relayed: a USB telegram holds 2..64 bytes" in seen[1][1]
+
+
+def test_stopping_relays_nothing_more_and_replay_skips_what_got_no_reply(tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    vb = VirtualBrick(seed=4)
+    with Proxy("emu://", out, tcp=("127.0.0.1", 0), brick=vb, timeout_s=0.05) as proxy:
+        assert proxy.server._nxt_server_link == "usb" and proxy.warnings  # emu:// speaks usb limits
+        with Brick(open_transport(proxy.url("tcp"))) as b:
+            b.get_firmware_version()
+        proxy.relay.record("note", b"no reply from the brick within 0.05 s")  # as after a brick timeout
+        proxy.relay.stopping.set()
+        assert proxy.relay.handle(b"\x01\x88") is None and proxy.relay.requests == 1
+    lines = out.read_text().splitlines()
+    out.write_text("\n".join([*lines, json.dumps({"t_ms": 1, "dir": "tx", "hex": "0188"}),
+                              json.dumps({"t_ms": 1, "dir": "note", "text": "no reply"})]) + "\n")
+    assert cli.main(["trace", "replay", str(out), "--brick", "emu://", "--no-timing"]) == 0
+    assert "replayed 2 requests: 1 replies identical, 0 differ, 1 not compared" in capsys.readouterr().out
+
+
+def test_the_proxy_answers_the_link_query_with_the_bricks_link_and_runs_emu_in_real_time(tmp_path):
+    with Proxy("emu://?link=bluetooth", tmp_path / "a.jsonl", nxt_server=("127.0.0.1", 0)) as proxy:
+        assert proxy.server._nxt_server_link == "bluetooth" and not proxy.warnings
+        with open_transport(proxy.url("nxt_server")) as t:
+            assert t.link == "bluetooth"
+        assert proxy.brick.transport.realtime  # nobody else advances a relayed emu:// brick's time
+    with pytest.raises(ValueError, match="nxt_server_link='wifi'"):
+        from emulator.serve import Server
+
+        Server(VirtualBrick(), nxt_server_link="wifi")
