@@ -18,7 +18,7 @@ actually runs at, expressed in the estimator's own signals — see its docstring
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import control
 import numpy as np
@@ -129,12 +129,23 @@ class DiscreteGains:
     rd: np.ndarray = field(repr=False)
     nd: np.ndarray = field(repr=False)
     vbat_mv: float = 8000.0
+    #: The delay estimate asked for (``delay_s`` is the one the model was built with; they differ only when a
+    #: ``delay_band_s`` search moved it), the band's half-width, the factor on R used, and the worst spectral
+    #: radius of :func:`estimator_loop_poles` over the band (nan: no band checked).
+    nominal_delay_s: float | None = None
+    delay_band_s: float = 0.0
+    r_scale: float = 1.0
+    band_radius: float = math.nan
 
     def as_dict(self) -> dict[str, object]:
+        nominal = self.delay_s if self.nominal_delay_s is None else self.nominal_delay_s
         return {"k_f": [float(k) for k in self.k_f], "k_i": float(self.k_i), "k_u": [float(k) for k in self.k_u],
                 "k_f_scaled": [float(k) for k in self.k_f_scaled],
                 "k_u_scaled": [float(k) for k in self.k_u_scaled], "k_x": [float(k) for k in self.k_x],
                 "period_ms": self.period_s * 1000.0, "delay_ms": self.delay_s * 1000.0,
+                "nominal_delay_ms": nominal * 1000.0, "delay_band_ms": self.delay_band_s * 1000.0,
+                "r_scale": float(self.r_scale),
+                "band_radius": None if math.isnan(self.band_radius) else float(self.band_radius),
                 "spectral_radius": float(np.max(np.abs(self.closed_loop_poles())))}
 
     def k_used(self, scaled: bool) -> tuple[float, float, float, float]:
@@ -176,8 +187,30 @@ def _delay_segments(period_s: float, delay_s: float) -> tuple[int, list[tuple[fl
     return nd, [(tau, nd), (t - tau, nd - 1)]
 
 
+#: Factors on R tried, in order, by a ``delay_band_s`` design.
+BAND_R_SCALES = (1.0, 3.0, 10.0, 30.0, 100.0)
+#: A band design is accepted when the loop's worst spectral radius over the band (the gyro's mode at 1 aside) is
+#: below this (the slow modes sit at 0.98–0.99 whatever the gains).
+BAND_RADIUS_OK = 0.999
+
+
+def estimator_loop_radius(gains: Gains | DiscreteGains, period_s: float, delay_s: float, scaled: bool = True) -> float:
+    """Spectral radius of :func:`estimator_loop_poles` without the pole at 1 every such loop has."""
+    p = estimator_loop_poles(gains, period_s, delay_s, scaled=scaled)
+    p = p[np.abs(p - 1.0) > 1e-6]
+    return float(np.max(np.abs(p)))
+
+
+def band_radius(gains: Gains | DiscreteGains, period_s: float, lo_s: float, hi_s: float, scaled: bool = True,
+                step_s: float = 0.0005) -> float:
+    """The worst :func:`estimator_loop_radius` for actual delays on a grid (≤ ``step_s``) over [lo_s, hi_s]."""
+    n = max(2, math.ceil((hi_s - lo_s) / step_s - 1e-9) + 1)
+    return max(estimator_loop_radius(gains, period_s, float(d), scaled) for d in np.linspace(lo_s, hi_s, n))
+
+
 def design_nxtway_dlqr(period_s: float, delay_s: float = 0.0, params=None, vbat_mv: float = 8000.0,
-                       q: np.ndarray | None = None, r: np.ndarray | None = None) -> DiscreteGains:
+                       q: np.ndarray | None = None, r: np.ndarray | None = None, delay_band_s: float = 0.0,
+                       scaled: bool = True) -> DiscreteGains:
     """The LQR servo of :func:`design_nxtway_lqr` designed for a sampled loop: period ``period_s``, the command
     applied ``delay_s`` after the sample (link + firmware), and expressed in the signals the estimator gives.
 
@@ -210,11 +243,37 @@ def design_nxtway_dlqr(period_s: float, delay_s: float = 0.0, params=None, vbat_
 
     At T = 4 ms, delay 0, ``k_x`` is within 4 % of the continuous gains: a sampled LQR differs from the
     continuous one to first order in T (0.5 % at 0.5 ms, 1 % at 1 ms, 3.9 % at 4 ms).
+
+    ``delay_band_s`` > 0: the delay is only known to ± that. The design for ``delay_s`` is checked over the band
+    [delay − δ, delay + δ] (:func:`band_radius`, the estimator loop, ``scaled`` as the controller will run); if its
+    worst radius is not below :data:`BAND_RADIUS_OK`, R is raised by the factors :data:`BAND_R_SCALES` in turn and,
+    for each, the design delay is moved across the band (0.5 ms steps, nearest the estimate first); the first that
+    passes is used, else the one with the smallest worst radius. The nominal case is untouched when it already
+    passes. The result records ``nominal_delay_s``, ``delay_band_s``, ``r_scale`` and ``band_radius``.
     """
     if not (math.isfinite(float(period_s)) and float(period_s) > 0):
         raise ValueError(f"design_nxtway_dlqr: period_s must be > 0 s, got {period_s!r}")
     if not (math.isfinite(float(delay_s)) and float(delay_s) >= 0):
         raise ValueError(f"design_nxtway_dlqr: delay_s must be ≥ 0 s, got {delay_s!r}")
+    if not (math.isfinite(float(delay_band_s)) and float(delay_band_s) >= 0):
+        raise ValueError(f"design_nxtway_dlqr: delay_band_s must be ≥ 0 s, got {delay_band_s!r}")
+    if float(delay_band_s) > 0:
+        d, band = float(delay_s), float(delay_band_s)
+        lo, hi = max(0.0, d - band), d + band
+        r0 = design_nxtway_lqr(params, vbat_mv, q, r).r
+        n = max(1, math.ceil((hi - lo) / 0.0005 - 1e-9))
+        cands = sorted({d, *(float(x) for x in np.linspace(lo, hi, n + 1))}, key=lambda x: (abs(x - d), x))
+        best: tuple[float, DiscreteGains, float] | None = None
+        for scale in BAND_R_SCALES:
+            for c in cands:
+                g = design_nxtway_dlqr(period_s, c, params, vbat_mv, q, r0 * scale)
+                worst = band_radius(g, period_s, lo, hi, scaled)
+                if best is None or worst < best[0] - 1e-9:
+                    best = (worst, g, scale)
+                if worst < BAND_RADIUS_OK:
+                    return replace(g, nominal_delay_s=d, delay_band_s=band, r_scale=scale, band_radius=worst)
+        worst, g, scale = best
+        return replace(g, nominal_delay_s=d, delay_band_s=band, r_scale=scale, band_radius=worst)
     cont = design_nxtway_lqr(params, vbat_mv, q, r)
     t = float(period_s)
     nd, segments = _delay_segments(t, float(delay_s))

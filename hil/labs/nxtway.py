@@ -23,7 +23,10 @@
    in ``hil`` the time from the brick answering the gyro request to the second SetOutputState reaching it,
    measured over a few dry I/O cycles at the end of the calibration (the link's modelled latency on ``emu://``,
    the host's clock on a real link), plus :data:`FIRMWARE_DELAY_MS`; in ``sim`` ``delay_ms`` plus the plant's
-   1 ms bridge dead time. With the continuous gains a PC loop without latency does not balance at 10 ms (a ±11°
+   1 ms bridge dead time. In ``hil`` the design is made stable over ± ``delay_band_ms`` around that estimate
+   (None = :func:`default_delay_band_ms`; 0 = the plain design) and, if the measured I/O cycle is longer than the
+   period, for that cycle rounded up to whole ms (the pace the loop can keep).
+   With the continuous gains a PC loop without latency does not balance at 10 ms (a ±11°
    sign-flipping wobble: the θ̇ estimate closes a loop through the previous command) and falls at 15 ms;
    docs/labs/nxtway.md.
 
@@ -65,6 +68,8 @@ LEFT, RIGHT = 1, 2  # B, C
 FIRMWARE_DELAY_MS = 2.0
 #: Dry I/O cycles timed at the end of the calibration for the delay estimate (median).
 DELAY_PROBES = 3
+#: The discrete design's delay band on ``emu://`` [ms] (± around the estimate; a real link: half its round trip).
+EMU_DELAY_BAND_MS = 2.0
 DESIGNS = ("continuous", "discrete")
 
 DEFAULTS: dict[str, Any] = {
@@ -81,6 +86,7 @@ DEFAULTS: dict[str, Any] = {
     "delay_ms": 0.0,  # sim only
     "design": None,  # continuous | discrete; None = discrete in hil and sim, continuous on the brick
     "design_delay_ms": None,  # the command delay the discrete design is made for; None = estimated
+    "delay_band_ms": None,  # hil discrete: ± band the design must stay stable over; None = default_delay_band_ms
     "sweep": False,
     "sweep_links": ("none", "usb", "bluetooth"),
     "sweep_periods_ms": (4, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 80, 100, 150, 200),
@@ -211,16 +217,17 @@ def _drive(brick: Brick, port: int, pwm: int) -> None:
                            RunState.RUNNING, 0, reply=False)
 
 
-def measure_command_delay_ms(brick: Brick, iomap: bool, n: int = DELAY_PROBES) -> float:
-    """The link's part of the command delay [ms]: median over ``n`` dry I/O cycles as the loop makes them (gyro,
-    counters, two SetOutputState of 0 % — the robot is still held) of the time from the brick answering the gyro
-    request (taken as half its round trip) to the second SetOutputState at the brick. On ``emu://`` the link model's
-    latency in virtual time (0 for ``link=none``, ~5.3 ms for usb; a send there spends its trip to the brick before
-    it returns); on a real link a send returns once written, so its trip to the brick — taken as half the gyro round
-    trip — is added (the discrete design tolerates only ±1.5–2 ms of delay error at 10 ms)."""
+def measure_io(brick: Brick, iomap: bool, n: int = DELAY_PROBES) -> dict[str, float]:
+    """The link's timing as the loop sees it, medians over ``n`` dry I/O cycles as the loop makes them (gyro,
+    counters, two SetOutputState of 0 % — the robot is still held): ``delay_ms``, the link's part of the command
+    delay — from the brick answering the gyro request (taken as half its round trip) to the second SetOutputState
+    at the brick. On ``emu://`` the link model's latency in virtual time (0 for ``link=none``, ~5.3 ms for usb; a
+    send there spends its trip to the brick before it returns); on a real link a send returns once written, so its
+    trip to the brick — taken as half the gyro round trip — is added. ``cycle_ms``: the whole cycle as the host
+    sees it; ``round_trip_ms``: the gyro request's round trip."""
     clock = brick.clock
     sends_arrive = is_emu(brick.url)
-    out = []
+    delays, cycles, trips = [], [], []
     for _ in range(max(1, int(n))):
         t0 = clock.monotonic()
         brick.get_input_values(GYRO_PORT)
@@ -228,9 +235,25 @@ def measure_command_delay_ms(brick: Brick, iomap: bool, n: int = DELAY_PROBES) -
         read_counts(brick, iomap)
         _drive(brick, LEFT, 0)
         _drive(brick, RIGHT, 0)
+        cycle = clock.monotonic() - t0
         half = 0.5 * (t1 - t0)
-        out.append((clock.monotonic() - t0) - half + (0.0 if sends_arrive else half))
-    return float(np.median(out)) * 1000.0
+        delays.append(cycle - half + (0.0 if sends_arrive else half))
+        cycles.append(cycle)
+        trips.append(t1 - t0)
+    return {"delay_ms": float(np.median(delays)) * 1000.0, "cycle_ms": float(np.median(cycles)) * 1000.0,
+            "round_trip_ms": float(np.median(trips)) * 1000.0}
+
+
+def measure_command_delay_ms(brick: Brick, iomap: bool, n: int = DELAY_PROBES) -> float:
+    """The link's part of the command delay [ms] (:func:`measure_io`'s ``delay_ms``)."""
+    return measure_io(brick, iomap, n)["delay_ms"]
+
+
+def default_delay_band_ms(brick_url: str, round_trip_ms: float) -> float:
+    """The uncertainty the discrete design is made robust to [ms]: :data:`EMU_DELAY_BAND_MS` on ``emu://`` (its
+    latency is a model, the estimate's error is the firmware part's), half the gyro round trip on a real link
+    (where in the trip the brick answers, and how long a send takes to arrive, are not seen from the host)."""
+    return EMU_DELAY_BAND_MS if is_emu(brick_url) else max(EMU_DELAY_BAND_MS, 0.5 * float(round_trip_ms))
 
 
 def design_choice(o: dict[str, Any]) -> str:
@@ -258,14 +281,26 @@ def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
             samples.append(int(r.raw_adc))
         clock.sleep(0.004)
     design = design_choice(o)
-    probe_ms = measure_command_delay_ms(brick, bool(o["iomap"])) if design == "discrete" else None
+    io = measure_io(brick, bool(o["iomap"])) if design == "discrete" else None
+    probe_ms = io["delay_ms"] if io is not None else None
+    requested_ms = period_s * 1000.0
+    period_source = "option" if o["period_ms"] is not None else "default"
+    if io is not None and requested_ms < io["cycle_ms"]:
+        # the loop cannot run faster than its I/O: design (and run) for the I/O's pace, in whole ms
+        period_s = math.ceil(io["cycle_ms"] - 1e-6) / 1000.0
+        period_source = f"measured I/O cycle {io['cycle_ms']:.2f} ms > {requested_ms:g} ms, rounded up"
     if o["design_delay_ms"] is not None:
         delay_ms, source = float(o["design_delay_ms"]), "option"
     elif probe_ms is not None:
         delay_ms, source = probe_ms + FIRMWARE_DELAY_MS, f"measured I/O + {FIRMWARE_DELAY_MS:g} ms firmware"
     else:
         delay_ms, source = None, None
-    gains = (design_nxtway_dlqr(period_s, delay_ms / 1000.0, None, vbat) if design == "discrete"
+    band_ms = None
+    if design == "discrete":
+        band_ms = (float(o["delay_band_ms"]) if o["delay_band_ms"] is not None
+                   else default_delay_band_ms(brick.url, io["round_trip_ms"]))
+    gains = (design_nxtway_dlqr(period_s, delay_ms / 1000.0, None, vbat, delay_band_s=band_ms / 1000.0,
+                                scaled=bool(o["scaled"])) if design == "discrete"
              else design_nxtway_lqr(None, vbat))
     c = NxtwayController.for_period(gains, period_s, scaled=bool(o["scaled"]), vbat_mv=vbat)
     c.calibrate(samples)
@@ -309,6 +344,9 @@ def run_hil(brick: Brick, o: dict[str, Any]) -> dict[str, Any]:
     return {"record": rec.arrays(), "period_ms": period_s * 1000.0, "pushed": pushed, "link": link,
             "link_kind": link_kind, "design": design, "design_delay_ms": delay_ms, "design_delay_source": source,
             "measured_command_delay_ms": probe_ms, "controller_gains": gains.as_dict(),
+            "requested_period_ms": requested_ms, "period_source": period_source, "delay_band_ms": band_ms,
+            "measured_io_cycle_ms": io["cycle_ms"] if io is not None else None,
+            "measured_round_trip_ms": io["round_trip_ms"] if io is not None else None,
             "gyro_offset_counts": float(np.mean(samples)) if samples else math.nan, "fallen": fallen,
             "round_trips_per_period": rts / iterations, "telegrams_per_period": rts / iterations + 2,
             "io_ms_per_period": float(np.mean(io_ms)) if io_ms else math.nan, "overruns": loop.overruns,
@@ -473,6 +511,13 @@ def check_options(brick_url: str, o: dict[str, Any]) -> None:
         if design_choice(o) != "discrete":
             raise ValueError(f"nxtway: design_delay_ms (--design-delay-ms) is the delay the discrete design is made "
                              f"for; with the continuous design (mode {o['mode']}) it would be ignored")
+    if o["delay_band_ms"] is not None:
+        b = o["delay_band_ms"]
+        if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or b < 0:
+            raise ValueError(f"nxtway: delay_band_ms (--delay-band-ms) must be a number ≥ 0 ms, got {b!r}")
+        if o["mode"] != "hil" or design_choice(o) != "discrete":
+            raise ValueError("nxtway: delay_band_ms (--delay-band-ms) is the delay uncertainty the discrete design "
+                             "of --mode hil is made robust to; here it would be ignored")
     if not float(o["duration_s"]) > 0:
         raise ValueError(f"nxtway: duration_s (--duration) must be > 0 s, got {o['duration_s']!r}")
     if o["sweep"] and not is_emu(brick_url):
@@ -544,6 +589,9 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/nxtway", **options
     if summary["design"] == "discrete":
         cg = summary["controller_gains"]
         k_f, k_u = (cg["k_f_scaled"], cg["k_u_scaled"]) if o["scaled"] else (cg["k_f"], cg["k_u"])
+        if cg.get("band_radius") is not None:
+            rows.append(("delay band / designed at / R ×", f"±{cg['delay_band_ms']:.2f} / {cg['delay_ms']:.2f} / "
+                         f"{cg['r_scale']:g} (worst radius {cg['band_radius']:.3f})", "ms"))
         rows.append(("k_f / k_i / k_u used", ", ".join(f"{k:.4f}" for k in k_f) + f" / {cg['k_i']:.4f} / "
                      + ", ".join(f"{k:.4f}" for k in k_u), "V/rad, V/V"))
     if o["mode"] == "hil":
@@ -629,6 +677,9 @@ def add_arguments(p) -> None:
     p.add_argument("--design-delay-ms", type=non_negative("--design-delay-ms", "ms"), default=None, metavar="MS",
                    help="discrete design: the command delay to design for (default: estimated — hil: the measured "
                         f"link I/O + {FIRMWARE_DELAY_MS:g} ms firmware; sim: --delay-ms + 1 ms bridge)")
+    p.add_argument("--delay-band-ms", type=non_negative("--delay-band-ms", "ms"), default=None, metavar="MS",
+                   help="hil discrete design: ± delay uncertainty to stay stable over (default: "
+                        f"{EMU_DELAY_BAND_MS:g} on emu://, half the gyro round trip on a real link)")
     p.add_argument("--seed", type=int, default=None)
 
 
@@ -642,7 +693,7 @@ def options_from(args) -> dict[str, Any]:
     return {"mode": args.mode, "link": args.link, "period_ms": args.period_ms, "duration_s": args.duration,
             "push": args.push, "push_deg_per_s": args.push_rate, "sweep": args.sweep, "delay_ms": args.delay_ms,
             "scaled": False if args.pure_lqr else None, "seed": args.seed, "design": args.design,
-            "design_delay_ms": args.design_delay_ms}
+            "design_delay_ms": args.design_delay_ms, "delay_band_ms": args.delay_band_ms}
 
 
 if __name__ == "__main__":

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from hil.balance import (
+    BAND_RADIUS_OK,
     DiscreteGains,
     NxtwayController,
+    band_radius,
     design_nxtway_dlqr,
     design_nxtway_lqr,
     estimator_loop_poles,
@@ -75,6 +77,30 @@ def test_the_estimator_closes_a_sign_flipping_loop_with_the_continuous_gains_and
                 assert np.max(np.abs(poles)) < 0.999, (period, delay, scaled)
 
 
+@pytest.mark.parametrize("period_s, delay_s", [(0.010, 0.007), (0.010, 0.010), (0.020, 0.016)])
+def test_delay_band_design_is_stable_over_the_band_where_the_plain_design_is_not(period_s, delay_s):
+    """±2 ms around the estimate: the plain design's worst radius over the band exceeds 1 (measured 1.076, 1.364,
+    1.178), the band design's does not (0.993 at 7.5 ms R×10; 0.991 at 9.5 ms R×3; 0.986 at 15.5 ms R×3)."""
+    band = 0.002
+    lo, hi = delay_s - band, delay_s + band
+    plain = design_nxtway_dlqr(period_s, delay_s)
+    assert band_radius(plain, period_s, lo, hi) > 1.05
+    robust = design_nxtway_dlqr(period_s, delay_s, delay_band_s=band)
+    assert robust.band_radius < BAND_RADIUS_OK and band_radius(robust, period_s, lo, hi) == robust.band_radius
+    assert robust.nominal_delay_s == delay_s and lo <= robust.delay_s <= hi and robust.r_scale > 1.0
+    d = robust.as_dict()
+    assert d["nominal_delay_ms"] == pytest.approx(delay_s * 1e3) and d["delay_band_ms"] == pytest.approx(2.0)
+
+
+def test_delay_band_design_leaves_a_robust_nominal_design_alone():
+    plain = design_nxtway_dlqr(0.010, 0.002)
+    robust = design_nxtway_dlqr(0.010, 0.002, delay_band_s=0.002)
+    assert robust.r_scale == 1.0 and robust.delay_s == 0.002 and robust.k_x == plain.k_x
+    assert robust.band_radius < BAND_RADIUS_OK
+    with pytest.raises(ValueError, match="delay_band_s must be ≥ 0 s"):
+        design_nxtway_dlqr(0.01, 0.002, delay_band_s=-0.001)
+
+
 def test_design_refuses_bad_period_and_delay():
     with pytest.raises(ValueError, match="period_s must be > 0 s"):
         design_nxtway_dlqr(0.0)
@@ -133,7 +159,8 @@ def test_summary_records_the_design_and_the_delay(tmp_path):
         assert s["design_delay_ms"] == pytest.approx(s["measured_command_delay_ms"] + nxtway.FIRMWARE_DELAY_MS)
         assert s["design_delay_source"].startswith("measured")
         cg = s["controller_gains"]
-        assert cg["period_ms"] == pytest.approx(10.0) and cg["delay_ms"] == pytest.approx(s["design_delay_ms"])
+        assert cg["period_ms"] == pytest.approx(10.0) and cg["nominal_delay_ms"] == pytest.approx(s["design_delay_ms"])
+        assert s["delay_band_ms"] == nxtway.EMU_DELAY_BAND_MS == cg["delay_band_ms"] and cg["band_radius"] < 1.0
         assert len(cg["k_f"]) == 4 and len(cg["k_u"]) == 2 and cg["spectral_radius"] < 1.0
         assert s["gains"]["k_f"][1] == pytest.approx(-34.19, abs=0.01)  # the published design, as before
     none = nxtway.run("emu://", tmp_path / "none", mode="hil", period_ms=10, duration_s=0.5, push=False, plots=False)
@@ -145,6 +172,25 @@ def test_summary_records_the_design_and_the_delay(tmp_path):
                       plots=False, design="continuous")
     assert cont["design"] == "continuous" and cont["design_delay_ms"] is None
     assert cont["controller_gains"]["k_f"] == pytest.approx(cont["gains"]["k_f"])
+
+
+@pytest.mark.parametrize("url, max_pitch", [("emu://?link=none", 5.6), ("emu://?link=usb", 4.7)])
+def test_pc_loop_at_10ms_balances_through_a_push_with_the_default_band(tmp_path, url, max_pitch):
+    # measured (seed 0, 150 °/s push at 1 s): none 5.54° (design unchanged: 2 ms, R×1), usb 4.61° (designed at
+    # 7.77 ms, R×30; the plain 7.27 ms design: 5.45°)
+    s = nxtway.run(url, tmp_path, mode="hil", period_ms=10, duration_s=3.0, push_at_s=1.0, plots=False)
+    cg = s["controller_gains"]
+    assert s["delay_band_ms"] == 2.0 and cg["band_radius"] < 1.0
+    assert s["pushed"] and s["balanced"] and s["max_abs_pitch_deg"] < max_pitch
+
+
+def test_period_shorter_than_the_io_is_designed_for_the_io_cycle(tmp_path):
+    s = nxtway.run("emu://?link=usb", tmp_path, mode="hil", period_ms=4, duration_s=3.0, push_at_s=1.0, plots=False)
+    assert s["requested_period_ms"] == 4.0 and s["measured_io_cycle_ms"] == pytest.approx(6.32, abs=0.05)
+    assert s["period_ms"] == 7.0 and s["controller_gains"]["period_ms"] == pytest.approx(7.0)
+    assert s["period_source"].startswith("measured I/O cycle")
+    assert s["achieved_period_ms"] == pytest.approx(7.0, abs=0.05)
+    assert s["balanced"] and s["max_abs_pitch_deg"] < 6.5  # measured 6.29°
 
 
 def test_sweep_reports_the_limit_per_link_with_the_discrete_design(tmp_path):
@@ -162,6 +208,8 @@ def test_sweep_reports_the_limit_per_link_with_the_discrete_design(tmp_path):
     ({"mode": "hil", "design": "continuous", "design_delay_ms": 3.0}, "with the continuous design (mode hil) it "
                                                                       "would be ignored"),
     ({"mode": "on-brick", "design_delay_ms": 3.0}, "with the continuous design (mode on-brick)"),
+    ({"mode": "hil", "delay_band_ms": -1.0}, "delay_band_ms (--delay-band-ms) must be a number ≥ 0 ms"),
+    ({"mode": "sim", "delay_band_ms": 2.0}, "delay_band_ms (--delay-band-ms) is the delay uncertainty"),
 ])
 def test_bad_design_options_are_refused_naming_the_option(tmp_path, opts, needle):
     with pytest.raises(ValueError) as err:
