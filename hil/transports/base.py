@@ -18,6 +18,7 @@ read one reply, drain, close — and :class:`Transport` does the rest (pyserial 
 from __future__ import annotations
 
 import functools
+import socket
 import threading
 import time
 from typing import Protocol
@@ -30,7 +31,7 @@ from nxt_proto.constants import NO_REPLY_BIT, REQUEST_TYPES, ModuleId, TelegramT
 from nxt_proto.framing import bt_frame
 from nxt_proto.status import ProtocolError
 
-from ..errors import LinkClosed, LinkError, LinkTimeout, describe_request
+from ..errors import DeviceNotFound, LinkClosed, LinkError, LinkTimeout, describe_request
 
 __all__ = [
     "Clock", "WallClock", "WALL_CLOCK", "Transport", "FramedStreamTransport", "ReplyScanner",
@@ -382,6 +383,16 @@ class SocketStreamMixin:
     _sock = None
     #: how long a write may wait for a peer that does not read (the drain before it left the socket non-blocking)
     write_timeout_s = 5.0
+
+    def _connect_tcp(self, address: tuple[str, int], timeout_s: float, hint: str) -> None:
+        """Connect to ``address`` with Nagle off; DeviceNotFound naming the URL, the address and ``hint``."""
+        try:
+            sock = socket.create_connection(address, timeout=timeout_s)
+        except OSError as exc:
+            raise DeviceNotFound(f"{self.url}: cannot connect to {address[0]}:{address[1]}: {exc} ({hint})",
+                                 self.url) from exc
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock = sock
 
     def _raw_write(self, data: bytes) -> None:
         self._sock.settimeout(self.write_timeout_s)

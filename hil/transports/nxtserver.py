@@ -9,13 +9,12 @@ reply split across TCP segments is still whole.
 
 from __future__ import annotations
 
-import socket
 import time
 
 from nxt_proto.constants import NXT_SERVER_CLOSE, NXT_SERVER_LINK_QUERY, NXT_SERVER_PORT, TelegramType
 from nxt_proto.framing import expected_reply_length
 
-from ..errors import DeviceNotFound, LinkError
+from ..errors import LinkError
 from ._url import host_port
 from .base import BLUETOOTH_LIMITS, USB_LIMITS, SocketStreamMixin, Transport
 
@@ -28,12 +27,8 @@ class NxtServerTransport(SocketStreamMixin, Transport):
     def __init__(self, url: str, connect_timeout_s: float = 5.0):
         super().__init__(url)
         self.address = host_port(url, "nxt-server", NXT_SERVER_PORT)
-        try:
-            self._sock = socket.create_connection(self.address, timeout=connect_timeout_s)
-        except OSError as exc:
-            raise DeviceNotFound(f"{url}: cannot connect to {self.address[0]}:{self.address[1]}: {exc} "
-                                 "(is nxt-server or `nxt-hil emulate --nxt-server ...` running?)", url) from exc
-        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._connect_tcp(self.address, connect_timeout_s,
+                          "is nxt-server or `nxt-hil emulate --nxt-server ...` running?")
         self._buf = bytearray()
         self._recent = b""
         try:
