@@ -23,6 +23,7 @@ world event; everything measured comes over the wire.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -42,7 +43,7 @@ from hil.cart_control import (
     zv_shaper,
 )
 from hil.datalog import Recorder
-from hil.labs.common import FixedRate, is_emu, print_table, write_summary
+from hil.labs.common import FixedRate, is_emu, lab_main, print_table, write_summary
 from hil.labs.flags import positive
 from hil.labs.nxtway import with_query
 from hil.transports import link_info
@@ -406,15 +407,7 @@ def plot_moves(path: Path, moves: dict[str, dict[str, Any]], target_m: float) ->
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m hil.labs.cart [--link usb] [--move 0.3]`` (the ``lab cart`` flags)."""
-    import argparse
-
-    p = argparse.ArgumentParser(prog="nxt-hil lab cart", description=TITLE)
-    p.add_argument("--brick", default="emu://")
-    p.add_argument("--out", type=Path, default=Path("out/cart"))
-    add_arguments(p)
-    args = p.parse_args(argv)
-    run(args.brick, args.out, **options_from(args))
-    return 0
+    return lab_main(sys.modules[__name__], argv)
 
 
 def add_arguments(p) -> None:

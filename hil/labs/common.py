@@ -279,3 +279,17 @@ def print_table(title: str, rows: Sequence[tuple], printer: Callable[[str], None
     text = format_table(title, rows)
     printer(text)
     return text
+
+
+def lab_main(lab: Any, argv: list[str] | None = None) -> int:
+    """``python -m hil.labs.<lab>``: ``--brick``, ``--out`` and the lab's own flags (``lab.add_arguments``), then
+    ``lab.run`` — the same flags as ``nxt-hil lab <name>``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog=f"nxt-hil lab {lab.NAME}", description=lab.TITLE)
+    p.add_argument("--brick", default="emu://")
+    p.add_argument("--out", type=Path, default=Path(f"out/{lab.NAME}"))
+    lab.add_arguments(p)
+    args = p.parse_args(argv)
+    lab.run(args.brick, args.out, **lab.options_from(args))
+    return 0

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -49,7 +50,7 @@ from hil import plots
 from hil.balance import NxtwayController, design_nxtway_dlqr, design_nxtway_lqr
 from hil.brick import Brick, connect
 from hil.datalog import Recorder
-from hil.labs.common import FixedRate, is_emu, print_table, write_csv, write_summary
+from hil.labs.common import FixedRate, is_emu, lab_main, print_table, write_csv, write_summary
 from hil.labs.flags import non_negative, positive
 from hil.transports import link_info
 from nxt_proto.constants import ModuleId, OutputMode, RegulationMode, RunState, SensorMode, SensorType
@@ -647,15 +648,7 @@ def plot_sweep(path: Path, result: dict[str, Any]) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m hil.labs.nxtway --mode hil --link usb --period-ms 10 [--sweep]`` (the ``lab nxtway`` flags)."""
-    import argparse
-
-    p = argparse.ArgumentParser(prog="nxt-hil lab nxtway", description=TITLE)
-    p.add_argument("--brick", default="emu://")
-    p.add_argument("--out", type=Path, default=Path("out/nxtway"))
-    add_arguments(p)
-    args = p.parse_args(argv)
-    run(args.brick, args.out, **options_from(args))
-    return 0
+    return lab_main(sys.modules[__name__], argv)
 
 
 def add_arguments(p) -> None:
