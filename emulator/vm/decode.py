@@ -37,8 +37,8 @@ from .dataspace import (
 from .errors import FaultCode, VmFault
 from .opcodes import BY_OPCODE, ENHANCED_NAMES, SHORT, VAR_SIZE, Instruction
 
-__all__ = ["Decoded", "decode_clump", "build_ops", "build_block", "kind_of", "SUSPEND", "DONE", "ROTATE", "STOP",
-           "CONTINUE"]
+__all__ = ["Decoded", "decode_clump", "build_ops", "block_span", "build_block", "kind_of", "SUSPEND", "DONE",
+           "ROTATE", "STOP", "CONTINUE"]
 
 T = TypeCode
 # scheduler statuses an op returns (after saving the clump's pc)
@@ -131,7 +131,7 @@ def make(body: str, **cells: Any) -> Callable[[], int]:
         fac = ns["_factory"]
         _FACTORIES[key] = fac
     op = fac(**cells)
-    op._tpl = (body, cells)  # for the block compiler (build_blocks)
+    op._tpl = (body, cells)  # for the block compiler (build_block)
     return op
 
 
@@ -143,7 +143,8 @@ _CONTROL = frozenset({"exit", "exitto", "acquire", "release", "subcall", "subret
 _BRANCH = frozenset({"jmp", "brcmp", "brtst"})
 #: the longest block (a turn is at most the clump quantum anyway)
 MAX_BLOCK = 20
-_IDENT = re.compile(r"[A-Za-z_][A-Za-z_0-9]*")
+#: a template's cell names where they are names (not attributes: ``clump.pc``)
+_IDENT = re.compile(r"(?<![.\w])[A-Za-z_][A-Za-z_0-9]*")
 
 
 def kind_of(d: Decoded) -> int:
@@ -156,57 +157,83 @@ def kind_of(d: Decoded) -> int:
     return BRANCH if d.instr.name in _BRANCH else LINEAR
 
 
-_BLOCK_FACTORIES: dict[tuple[str, tuple[str, ...]], Callable[..., Callable[[int], int]]] = {}
+_BLOCK_FACTORIES: dict[tuple[str, tuple[str, ...]], Callable[..., Callable[[], int]]] = {}
 
 
-def build_block(ops: list[Callable[[], int]], kinds: list[int], p: int) -> tuple[Callable[[int], int] | None, int]:
-    """The straight line of instructions from index ``p`` compiled into one function, and its length: linear
-    instructions, followed through unconditional jumps, ending with a branch (included) or before a control
-    instruction, at most :data:`MAX_BLOCK`.  ``block(left)`` runs the first ``min(left, length)`` of them and
-    returns the next index, so a turn that ends inside the block ends at the same instruction as single steps
-    would.  Linear ops built from templates are inlined, the others called.  (None, 0): nothing worth compiling."""
+def block_span(ops: list[Callable[[], int]], kinds: list[int], p: int) -> list[int]:
+    """The indices of the straight line of instructions from index ``p``: linear instructions, followed through
+    unconditional jumps, ending with a branch (included) or before a control instruction, at most
+    :data:`MAX_BLOCK`.  None of them returns a scheduler status, so running them one by one from ``p`` runs exactly
+    these, and a compiled block of them (:func:`build_block`) is the same thing in one call."""
+    span: list[int] = []
+    i = p
+    n = len(kinds)
+    while i < n and len(span) < MAX_BLOCK and kinds[i] != CONTROL:
+        span.append(i)
+        kind = kinds[i]
+        if kind == JUMP:
+            tpl = getattr(ops[i], "_tpl", None)
+            if tpl is not None:  # an unconditional jump: the line goes on at its target
+                i = tpl[1]["tgt"]
+                continue
+        if kind == BRANCH:
+            break
+        i += 1
+    return span
+
+
+def _literal(value: Any) -> str | None:
+    """An operand the block can hold as a constant: a plain int (data-space ids, indices, SET's immediate — numbers
+    the decoder computed, never text from the file)."""
+    if type(value) is int:
+        return repr(value) if value >= 0 else f"({value!r})"
+    return None
+
+
+def build_block(ops: list[Callable[[], int]], kinds: list[int], span: list[int]) -> Callable[[], int]:
+    """The instructions ``span`` (:func:`block_span`, at least two) compiled into one function: ``block()`` runs
+    them all and returns the next index.  Linear ops built from templates are inlined with their integer operands
+    as constants and the shared objects (the data space's value list, …) as one cell each; the other ops are
+    called.  Compiled once per process for the same code (a program run again reuses it)."""
     lines: list[str] = []
     cells: dict[str, Any] = {}
-    i = p
-    end_return = None
-    length = 0
-    while i < len(kinds) and length < MAX_BLOCK and kinds[i] != CONTROL:
+    shared: dict[int, str] = {}  # id(object) -> its cell name
+    end_return: str | None = None
+    for k, i in enumerate(span, 1):
         op = ops[i]
+        kind = kinds[i]
         tpl = getattr(op, "_tpl", None)
-        if length:
-            lines.append(f"if left == {length}:\n    return {i}")
-        length += 1
-        if kinds[i] == JUMP and tpl is not None:  # an unconditional jump: the block goes on at its target
-            i = tpl[1]["tgt"]
-            end_return = f"return {i}"
+        if kind == JUMP and tpl is not None:
+            end_return = f"return {tpl[1]['tgt']}"
             continue
-        last = kinds[i] == BRANCH or length == MAX_BLOCK
         if tpl is not None:
             body, op_cells = tpl
-            rename = {name: f"{name}_{length}" for name in op_cells}
-            body = _IDENT.sub(lambda m, r=rename: r.get(m.group(0), m.group(0)), body.strip("\n"))
+            rename: dict[str, str] = {}
             for name, value in op_cells.items():
-                cells[rename[name]] = value
+                lit = _literal(value)
+                if lit is None:
+                    cell = shared.get(id(value))
+                    if cell is None:
+                        cell = shared[id(value)] = f"c{len(shared)}"
+                        cells[cell] = value
+                    lit = cell
+                rename[name] = lit
+            body = _IDENT.sub(lambda m, r=rename: r.get(m.group(0), m.group(0)), body.strip("\n"))
             body_lines = body.split("\n")
-            if kinds[i] == LINEAR:
+            if kind == LINEAR:
                 end_return = f"return {i + 1}"
                 body_lines = body_lines[:-1]  # its "return nxt"
             else:
                 end_return = None
             lines += body_lines
         else:
-            cells[f"op_{length}"] = op
-            if kinds[i] == LINEAR:
-                lines.append(f"op_{length}()")
+            cells[f"op_{k}"] = op
+            if kind == LINEAR:
+                lines.append(f"op_{k}()")
                 end_return = f"return {i + 1}"
             else:
-                lines.append(f"return op_{length}()")
+                lines.append(f"return op_{k}()")
                 end_return = None
-        i += 1
-        if last:
-            break
-    if length < 2:
-        return None, 0
     if end_return is not None:
         lines.append(end_return)
     body = "\n".join(lines)
@@ -214,13 +241,13 @@ def build_block(ops: list[Callable[[], int]], kinds: list[int], p: int) -> tuple
     key = (body, names)
     fac = _BLOCK_FACTORIES.get(key)
     if fac is None:
-        src_lines = "\n".join("        " + line for line in body.split("\n"))
-        src = f"def _factory({', '.join(names)}):\n    def _blk(left):\n{src_lines}\n    return _blk\n"
+        src_lines = "\n".join("        " + line for line in lines)
+        src = f"def _factory({', '.join(names)}):\n    def _blk():\n{src_lines}\n    return _blk\n"
         ns = dict(_ENV)
         exec(compile(src, "<vm block>", "exec"), ns)  # noqa: S102 — generated from our own templates
         fac = ns["_factory"]
         _BLOCK_FACTORIES[key] = fac
-    return fac(**cells), length
+    return fac(**cells)
 
 
 def wrap(code: int, e: str) -> str:

@@ -29,7 +29,7 @@ from typing import Any
 
 from . import timing
 from .dataspace import SCALAR, DataSpace
-from .decode import CONTINUE, ROTATE, STOP, build_block, build_ops, decode_clump, kind_of
+from .decode import CONTINUE, ROTATE, STOP, block_span, build_block, build_ops, decode_clump, kind_of
 from .errors import FaultCode, VmFault
 from .rxe import RxeImage
 
@@ -39,6 +39,9 @@ log = logging.getLogger("emulator.vm")
 
 #: instructions a clump runs before the queue rotates (c_cmd.h INSTR_MAX_COUNT, the clump's Priority)
 QUANTUM = getattr(timing, "CLUMP_QUANTUM", 20)
+#: runs of a straight line of instructions before it is compiled into one function (Vm._block): compiling one
+#: costs ~0.3 ms, a run of the compiled line saves ~1 µs (tools/bench/vm.py, docs/benchmarks.md)
+BLOCK_HOT = 200
 IDLE_FOREVER_MS = 1 << 62
 _TIMES_UP = -100  # the slice is used: the pass ends
 _ENDED = ("done", "stopped", "error")
@@ -59,8 +62,8 @@ class Clump:
         self.ops: list[Callable[[], int]] = []
         self.costs: list[float] = []
         self.cost: float | None = None  #: every instruction's cost when they are all the same (the fast loop)
-        self.blocks: list = []  #: compiled straight-line runs by start index (decode.build_blocks)
-        self.blen: list[int] = []  #: their lengths in instructions (0: none starts here, -1: not compiled yet)
+        self.blocks: list = []  #: by start index: a function running the straight line there (Vm._block)
+        self.blen: list[int] = []  #: their lengths in instructions (0: none starts here, -1: not looked at yet)
         self.kinds: list[int] = []  #: decode.kind_of of each instruction
         self.pc = 0  #: index into ops
         self.queued = False  #: on the run queue
@@ -132,6 +135,7 @@ class Vm:
         self.instructions = 0  #: executed, for the benchmark and tests
         self.brick_us = 0.0  #: modelled brick time executed
         self.slice_us = timing.VM_SLICE_US
+        self.block_hot = BLOCK_HOT  #: runs of a straight line before it is compiled (tests set 1)
         self.runq: deque[Clump] = deque()
         self.restq: list[tuple[int, int, Clump]] = []  # (wake tick, seq, clump)
         self._seq = 0
@@ -146,7 +150,7 @@ class Vm:
             c.costs.append(c.costs[-1] if c.costs else 0.0)  # the fault op after the last instruction
             c.kinds = [kind_of(d) for d in c.decoded] + [0]
             c.blocks = [None] * len(c.ops)
-            c.blen = [-1] * len(c.ops)  # compiled on first use (_block)
+            c.blen = [-1] * len(c.ops)  # looked at on first use (_block)
         for c in self.clumps:
             if c.fire == 0:
                 self._enqueue(c)
@@ -325,10 +329,34 @@ class Vm:
         return spent
 
     def _block(self, c: Clump, pc: int) -> int:
-        block, length = build_block(c.ops, c.kinds, pc)
-        c.blocks[pc] = block
+        """The straight line starting at ``pc`` (decode.block_span): its length (0: shorter than two), and at
+        ``c.blocks[pc]`` a function running all of it — one by one until it has run :attr:`block_hot` times, then
+        compiled (decode.build_block): compiling costs about as much as a few hundred runs save, and most lines of
+        a program (its set-up, its once-only paths) never run that often."""
+        span = block_span(c.ops, c.kinds, pc)
+        length = len(span) if len(span) >= 2 else 0
         c.blen[pc] = length
+        if length:
+            c.blocks[pc] = self._warming(c, span)
         return length
+
+    def _warming(self, c: Clump, span: list[int]) -> Callable[[], int]:
+        ops, kinds, blocks = c.ops, c.kinds, c.blocks
+        first = span[0]
+        runs = 0
+        hot = self.block_hot
+
+        def warm() -> int:
+            nonlocal runs
+            runs += 1
+            if runs >= hot:
+                blk = blocks[first] = build_block(ops, kinds, span)
+                return blk()
+            pc = first
+            for _ in span:
+                pc = ops[pc]()
+            return pc
+        return warm
 
     def _turn(self, c: Clump, spent: float, budget: float) -> tuple[float, int, int]:
         """One turn of clump ``c`` whose instructions all cost ``c.cost``: as the general loop in ``_run``, but it
@@ -357,9 +385,14 @@ class Vm:
                 if length < 0:
                     length = self._block(c, pc)
                 if length:
-                    pc = blocks[pc](left)
-                    left -= length if length < left else left
-                    continue
+                    if length <= left:
+                        pc = blocks[pc]()
+                        left -= length
+                        continue
+                    while left:  # the turn ends inside the line: its first instructions one by one
+                        pc = ops[pc]()
+                        left -= 1
+                    break
                 npc = ops[pc]()
                 left -= 1
                 if npc < 0:

@@ -7,6 +7,7 @@ from __future__ import annotations
 from fixtures.harness import EXIT, Run, build_rxe, long_op, rxe
 
 from emulator.vm import Vm, load_rxe, timing
+from emulator.vm.decode import MAX_BLOCK
 from emulator.vm.interp import IDLE_FOREVER_MS, QUANTUM
 
 
@@ -88,25 +89,44 @@ def test_a_finished_program_is_idle_for_ever():
 
 
 def test_compiled_blocks_change_nothing_but_speed():
-    """The straight-line blocks run only when they fit the turn: with them or without, the same instructions run in
-    the same passes with the same results."""
+    """The straight-line blocks run only when they fit the turn: compiled at their first run, run one by one until
+    they are hot (here their third run), or not at all, the same instructions run in the same passes with the same
+    results."""
     for name in ("interleave", "tasks", "arrays", "compare"):
         runs = []
-        for blocks in (True, False):
+        for hot in (1, 3, None):
             vm = Vm(load_rxe(rxe(name)))
-            if not blocks:
+            if hot is None:
                 for c in vm.clumps:
                     c.blen = [0] * len(c.blen)
+            else:
+                vm.block_hot = hot
             trace = []
             for now in range(200):
                 vm.tick(now)
                 trace.append(vm.instructions)
             runs.append((trace, [vm.ds.get_value(n.dsid) for n in vm.ds.nodes if not n.template
                                  and n.code not in (8, 9)]))
-        assert runs[0] == runs[1], name
+        assert runs[0] == runs[1] == runs[2], name
     vm = Vm(load_rxe(rxe("interleave")))
     vm.tick(0)
     assert any(x > 0 for x in vm.clumps[1].blen)
+
+
+def test_a_line_is_compiled_when_it_is_hot():
+    """A straight line runs one by one until its ``block_hot``-th run, which compiles it (decode.build_block)."""
+    dstoc = [(6, 1, 0), (6, 1, 4)]
+    loop = (long_op(0x00, 0, 0, 1) + long_op(0x00, 1, 1, 0)) * 2 + long_op(0x25, -16)  # (a += b; b += a) × 2; jmp
+    vm = Vm(load_rxe(build_rxe(dstoc, b"", [(0, (), loop)])))
+    vm.block_hot = 5
+    c = vm.clumps[0]
+    vm.tick(0)
+    # the line follows the jump back: the loop unrolled to MAX_BLOCK (4 × 5) instructions, back at the start
+    assert c.blen[0] == MAX_BLOCK and c.blocks[0].__name__ == "_blk" and vm.instructions > 5 * MAX_BLOCK
+    vm = Vm(load_rxe(build_rxe(dstoc, b"", [(0, (), loop)])))
+    vm.block_hot = 10_000
+    vm.tick(0)
+    assert vm.clumps[0].blocks[0].__name__ == "warm"
 
 
 def test_the_fast_turn_schedules_exactly_as_the_general_loop():
