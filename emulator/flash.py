@@ -40,7 +40,10 @@ KIND_DATA = 1
 
 def sectors_for(size_bytes: int) -> int:
     """Sectors a file of ``size_bytes`` occupies (header and sector table included)."""
-    n = max(1, -(-(size_bytes + HEADER_BYTES) // SECTOR_BYTES))
+    # The sector table takes 2 bytes a sector (the header and table rounded up to 4), so a sector holds at least 254
+    # bytes of the file and table: start from that bound, never below the answer, and step at most once or twice
+    # (stepping from size/256 took ~130,000 steps for a 4 GiB size a client may declare).
+    n = max(1, -(-(size_bytes + HEADER_BYTES) // (SECTOR_BYTES - 2)))
     while SECTOR_BYTES * n < size_bytes + ((HEADER_BYTES + 2 * n + 3) & ~3):
         n += 1
     return n

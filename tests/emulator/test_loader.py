@@ -470,3 +470,21 @@ def test_sigkill_never_leaves_a_torn_file(tmp_path, run):
         else:
             assert f.kind == 1 and len(f.data) <= f.capacity
     assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
+
+
+def _sectors_by_steps(size: int) -> int:
+    # the definition, stepped from the smallest count a file's bytes alone need
+    n = max(1, -(-(size + 36) // SECTOR_BYTES))
+    while SECTOR_BYTES * n < size + ((36 + 2 * n + 3) & ~3):
+        n += 1
+    return n
+
+
+def test_sectors_for_is_the_stepped_definition_and_fast_for_any_declared_size():
+    sizes = list(range(0, 70_000)) + [2**16 - 1, 2**20 + 7, 2**31 - 1, 2**32 - 1]
+    assert [sectors_for(s) for s in sizes[:70_000]] == [_sectors_by_steps(s) for s in sizes[:70_000]]
+    # a 4 GiB declared size (the request's field is 32 bits): the same count, without ~130,000 steps
+    for s in sizes[70_000:]:
+        n = sectors_for(s)
+        assert SECTOR_BYTES * n >= s + ((36 + 2 * n + 3) & ~3)  # enough
+        assert SECTOR_BYTES * (n - 1) < s + ((36 + 2 * (n - 1) + 3) & ~3)  # and the fewest
