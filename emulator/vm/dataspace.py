@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable
 from enum import IntEnum
 from typing import Any
 
 from .errors import FaultCode, RxeError, VmFault
 
 __all__ = ["TypeCode", "TypeNode", "DataSpace", "build_types", "POOL_MAX_SIZE", "DV_BYTES", "CLUMP_REC_BYTES",
-           "SIZE_OF", "to_type", "f32", "flatten", "unflatten", "flat_size", "coerce", "NOT_A_DS_ID"]
+           "SIZE_OF", "to_type", "store_of", "f32", "flatten", "unflatten", "flat_size", "coerce", "NOT_A_DS_ID"]
 
 #: the firmware's memory pool (c_cmd.h POOL_MAX_SIZE; NBC uNXTConstants) — clump records + data space
 POOL_MAX_SIZE = 32768
@@ -100,22 +101,37 @@ _MASK = {T.UBYTE: 0xFF, T.SBYTE: 0xFF, T.UWORD: 0xFFFF, T.SWORD: 0xFFFF, T.ULONG
 _HALF = {T.SBYTE: 0x80, T.SWORD: 0x8000, T.SLONG: 0x80000000}
 
 
+def _integer_store(code: int) -> Callable[[Any], int]:
+    """The store into an integer scalar of type ``code`` (VOID, MUTEX and unknown codes: the 32-bit value)."""
+    mask, half, unsigned = _MASK.get(code), _HALF.get(code), code in UNSIGNED
+    if mask is None:
+        def store(x: Any) -> int:
+            return (_float_to_int(x, unsigned) if isinstance(x, float) else int(x)) & 0xFFFFFFFF
+    elif half is None:
+        def store(x: Any) -> int:
+            return (_float_to_int(x, unsigned) if isinstance(x, float) else int(x)) & mask
+    else:
+        def store(x: Any) -> int:
+            return (((_float_to_int(x, unsigned) if isinstance(x, float) else int(x)) + half) & mask) - half
+    return store
+
+
+#: type code → its store function (one dict look-up and one call per store: to_type is on every path that
+#: converts a value)
+_STORES: dict[int, Callable[[Any], Any]] = {code: f32 if code == T.FLOAT else _integer_store(code)
+                                            for code in TypeCode}
+_STORE_U32 = _integer_store(-1)
+
+
+def store_of(code: int) -> Callable[[Any], int | float]:
+    """``lambda x: to_type(code, x)``, resolved once (for an instruction's destination, known at decoding)."""
+    return _STORES.get(code, _STORE_U32)
+
+
 def to_type(code: int, x: Any) -> int | float:
     """``x`` stored into a scalar of type ``code`` as the firmware's cCmdSetVal/SetValFlt does: integers wrap to
     the width (two's complement), floats truncate toward zero first; a FLOAT rounds to single precision."""
-    if code == T.FLOAT:
-        return f32(x)
-    if isinstance(x, float):
-        x = _float_to_int(x, code in UNSIGNED)
-    else:
-        x = int(x)
-    mask = _MASK.get(code)
-    if mask is None:  # VOID, MUTEX: nothing to store
-        return x & 0xFFFFFFFF
-    half = _HALF.get(code)
-    if half is None:
-        return x & mask
-    return ((x + half) & mask) - half
+    return _STORES.get(code, _STORE_U32)(x)
 
 
 class TypeNode:
@@ -384,6 +400,8 @@ class DataSpace:
         base = ((clump_count * CLUMP_REC_BYTES + 3) & ~3) + ((static_size + 3) & ~3) + DV_BYTES  # + the DV array's
         used = base
         self._bytes: dict[int, int] = {}
+        #: arrays whose elements hold no arrays → their element size (their count is one multiplication)
+        self._flat: dict[int, int] = {}
         for node in nodes:
             if node.template or node.code == T.CLUSTER:
                 continue
@@ -392,6 +410,8 @@ class DataSpace:
             self.v[node.dsid] = value
             if node.code == T.ARRAY:
                 self.arrays.append(node.dsid)
+                if not node.elem.has_arrays:
+                    self._flat[node.dsid] = node.elem_size
                 b = array_bytes(node, value)
                 self._bytes[node.dsid] = b
                 used += b
@@ -403,8 +423,11 @@ class DataSpace:
     def account(self, dsid: int) -> None:
         """Re-count an array after it changed size; raises ERR_MEM past the pool (the array keeps its new value:
         the program aborts anyway)."""
-        node = self.nodes[dsid]
-        b = array_bytes(node, self.v[dsid])
+        size = self._flat.get(dsid)
+        if size is not None:
+            b = DV_BYTES + ((len(self.v[dsid]) * size + 3) & ~3)  # array_bytes of a flat array
+        else:
+            b = array_bytes(self.nodes[dsid], self.v[dsid])
         used = self.used + b - self._bytes[dsid]
         self._bytes[dsid] = b
         self.used = used

@@ -31,6 +31,7 @@ from .dataspace import (
     f32,
     flat_size,
     flatten,
+    store_of,
     to_type,
     unflatten,
 )
@@ -765,10 +766,11 @@ class OpBuilder:
         n2 = self.node(src, "numtostr")
         if n2.code not in SCALAR:
             raise _BadArg("numtostr: the source is not a scalar")
-        ds, v, t2 = self.ds, self.v, n2.code
+        v, t2, account = self.v, n2.code, self.ds.account
 
         def op() -> int:
-            ds.write(dst, bytearray(format_number(v[src], t2) + b"\0"))
+            v[dst] = bytearray(format_number(v[src], t2) + b"\0")
+            account(dst)
             return nxt
         return op
 
@@ -836,14 +838,15 @@ class OpBuilder:
             n = self.node(s, "strcat")
             if n.code != T.ARRAY or n.elem.code != T.UBYTE:
                 return fault(FaultCode.ERR_ARG, f"strcat: entry {s} is not a string")
-        ds, v = self.ds, self.v
+        v, account = self.v, self.ds.account
 
         def op() -> int:
             out = bytearray()
             for s in srcs:
                 out += v[s][:-1]
             out.append(0)
-            ds.write(dst, out)
+            v[dst] = out
+            account(dst)
             return nxt
         return op
 
@@ -873,12 +876,13 @@ class OpBuilder:
         dst, src = d.args
         self._string(dst, "strtoarr")
         self._string(src, "strtoarr")
-        ds, v = self.ds, self.v
+        v, account = self.v, self.ds.account
 
         def op() -> int:
             s = v[src]
             if len(s) > 0:
-                ds.write(dst, bytearray(s[:-1]))
+                v[dst] = bytearray(s[:-1])
+                account(dst)
             return nxt
         return op
 
@@ -886,10 +890,11 @@ class OpBuilder:
         dst, src = d.args
         self._string(dst, "arrtostr")
         self._string(src, "arrtostr")
-        ds, v = self.ds, self.v
+        v, account = self.v, self.ds.account
 
         def op() -> int:
-            ds.write(dst, bytearray(v[src]) + b"\0")
+            v[dst] = bytearray(v[src]) + b"\0"
+            account(dst)
             return nxt
         return op
 
@@ -1029,8 +1034,8 @@ class OpBuilder:
         n = self.node(dsid, what)
         if n.code not in SCALAR:
             raise _BadArg(f"{what}: the port 0x{dsid:04X} is not a scalar")
-        v = self.v
-        return lambda: to_type(T.ULONG, v[dsid])
+        v, u32 = self.v, store_of(T.ULONG)
+        return lambda: u32(v[dsid])
 
     def op_setin(self, d, nxt):
         src, port, prop = d.args
@@ -1047,10 +1052,10 @@ class OpBuilder:
         dst, port, prop = d.args
         n1 = self.node(dst, "getin")
         get_port = self._port(port, "getin")
-        brick, v, t1 = self.vm.brick, self.v, n1.code
+        brick, v, store, get_in = self.vm.brick, self.v, store_of(n1.code), ioprops.get_in
 
         def op() -> int:
-            v[dst] = to_type(t1, ioprops.get_in(brick, get_port(), prop))
+            v[dst] = store(get_in(brick, get_port(), prop))
             return nxt
         return op
 
@@ -1058,10 +1063,10 @@ class OpBuilder:
         dst, port, prop = d.args
         n1 = self.node(dst, "getout")
         get_port = self._port(port, "getout")
-        brick, v, t1 = self.vm.brick, self.v, n1.code
+        brick, v, store, get_out = self.vm.brick, self.v, store_of(n1.code), ioprops.get_out
 
         def op() -> int:
-            v[dst] = to_type(t1, ioprops.get_out(brick, get_port(), prop))
+            v[dst] = store(get_out(brick, get_port(), prop))
             return nxt
         return op
 
@@ -1074,12 +1079,12 @@ class OpBuilder:
         for _prop, src in pairs:
             self.node(src, "setout")
         is_list = np_.code == T.ARRAY
-        brick, v = self.vm.brick, self.v
+        brick, v, ports_of, set_out = self.vm.brick, self.v, ioprops.ports_of, ioprops.set_out
 
         def op() -> int:
-            for p in ioprops.ports_of(v[port], is_list):
+            for p in ports_of(v[port], is_list):
                 for prop, src in pairs:
-                    ioprops.set_out(brick, p, prop, v[src])
+                    set_out(brick, p, prop, v[src])
             return nxt
         return op
 

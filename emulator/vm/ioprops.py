@@ -11,7 +11,10 @@ the table the instruction is illegal (ERR_INSTR).
 
 from __future__ import annotations
 
-from .dataspace import TypeCode, to_type
+from collections.abc import Callable
+from typing import Any
+
+from .dataspace import TypeCode, store_of
 from .errors import FaultCode, VmFault
 from .opcodes import INPUT_PROPERTIES, OUTPUT_PROPERTIES
 
@@ -38,44 +41,49 @@ NO_OF_INPUTS, NO_OF_OUTPUTS = 4, 3
 _PORT_SETS = {3: (0, 1), 4: (0, 2), 5: (1, 2), 6: (0, 1, 2)}
 
 
-def _in_index(port: int, prop: int) -> tuple[int, int]:
+IN_LIMIT, OUT_LIMIT = IN_FPP * NO_OF_INPUTS, OUT_FPP * NO_OF_OUTPUTS
+#: table index (port × fields per port + property) → (port, attribute, store) — the firmware's IO_PTRS_IN
+_IN_TABLE = tuple((p, name, store_of(code)) for p in range(NO_OF_INPUTS) for name, code in INPUT_FIELDS)
+#: … → (port, attribute, store, writable) — IO_PTRS_OUT
+_OUT_TABLE = tuple((p, name, store_of(code), writable) for p in range(NO_OF_OUTPUTS)
+                   for name, code, writable in OUTPUT_FIELDS)
+
+
+def _in_entry(port: int, prop: int) -> tuple[int, str, Callable[[Any], Any]]:
     index = (port & 0xFFFFFFFF) * IN_FPP + prop
-    if not 0 <= index < IN_FPP * NO_OF_INPUTS:
+    if not 0 <= index < IN_LIMIT:
         raise VmFault(FaultCode.ERR_INSTR, f"input port {port} property {prop}: outside the IO property table")
-    return divmod(index, IN_FPP)
+    return _IN_TABLE[index]
 
 
-def _out_index(port: int, prop: int) -> tuple[int, int]:
+def _out_entry(port: int, prop: int) -> tuple[int, str, Callable[[Any], Any], bool]:
     index = (port & 0xFFFFFFFF) * OUT_FPP + prop
-    if not 0 <= index < OUT_FPP * NO_OF_OUTPUTS:
+    if not 0 <= index < OUT_LIMIT:
         raise VmFault(FaultCode.ERR_INSTR, f"output port {port} property {prop}: outside the IO property table")
-    return divmod(index, OUT_FPP)
+    return _OUT_TABLE[index]
 
 
 def get_in(brick, port: int, prop: int) -> int:
-    p, f = _in_index(port, prop)
-    return getattr(brick.input.port_record(p), INPUT_FIELDS[f][0])
+    p, name, _ = _in_entry(port, prop)
+    return getattr(brick.input.port_record(p), name)
 
 
 def set_in(brick, port: int, prop: int, value) -> None:
-    p, f = _in_index(port, prop)
-    name, code = INPUT_FIELDS[f]
-    setattr(brick.input.port_record(p), name, to_type(code, value) & 0xFFFF if code == T.UWORD else
-            to_type(code, value))
+    p, name, store = _in_entry(port, prop)
+    setattr(brick.input.port_record(p), name, store(value))
 
 
 def get_out(brick, port: int, prop: int) -> int:
-    p, f = _out_index(port, prop)
-    return getattr(brick.output.port_record(p), OUTPUT_FIELDS[f][0])
+    p, name, _, _ = _out_entry(port, prop)
+    return getattr(brick.output.port_record(p), name)
 
 
 def set_out(brick, port: int, prop: int, value) -> None:
-    if prop >= OUT_FPP * NO_OF_OUTPUTS:
+    if prop >= OUT_LIMIT:
         raise VmFault(FaultCode.ERR_INSTR, f"setout: output property {prop} outside the IO property table")
-    p, f = _out_index(port, prop)
-    name, code, writable = OUTPUT_FIELDS[f]
+    p, name, store, writable = _out_entry(port, prop)
     if writable:
-        setattr(brick.output.port_record(p), name, to_type(code, value))
+        setattr(brick.output.port_record(p), name, store(value))
 
 
 def ports_of(value, is_list: bool) -> tuple[int, ...]:
