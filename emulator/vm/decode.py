@@ -15,8 +15,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from . import ioprops, poly
 from .dataspace import (
@@ -50,9 +49,8 @@ STOP = -4  #: the program stops (STOP)
 CONTINUE = -5  #: a system call ran: charge ``vm.extra_us`` and go on at ``clump.pc``
 
 
-@dataclass(frozen=True)
-class Decoded:
-    """One instruction as found in the code space."""
+class Decoded(NamedTuple):
+    """One instruction as found in the code space (a named tuple: a program has a thousand, made at each start)."""
 
     addr: int  #: word address in the code space
     words: int  #: length in words
@@ -191,6 +189,20 @@ def _literal(value: Any) -> str | None:
     return None
 
 
+_INLINE_FORMS: dict[tuple[str, tuple[str, ...]], str] = {}
+
+
+def _inline_form(body: str, names: tuple[str, ...]) -> str:
+    """Template ``body`` as a format string with a ``{name}`` field for each of its cells ``names``."""
+    key = (body, names)
+    form = _INLINE_FORMS.get(key)
+    if form is None:
+        text = body.strip("\n").replace("{", "{{").replace("}", "}}")
+        form = _INLINE_FORMS[key] = _IDENT.sub(lambda m: f"{{{m.group(0)}}}" if m.group(0) in names else m.group(0),
+                                               text)
+    return form
+
+
 def build_block(ops: list[Callable[[], int]], kinds: list[int], span: list[int]) -> Callable[[], int]:
     """The instructions ``span`` (:func:`block_span`, at least two) compiled into one function: ``block()`` runs
     them all and returns the next index.  Linear ops built from templates are inlined with their integer operands
@@ -219,8 +231,7 @@ def build_block(ops: list[Callable[[], int]], kinds: list[int], span: list[int])
                         cells[cell] = value
                     lit = cell
                 rename[name] = lit
-            body = _IDENT.sub(lambda m, r=rename: r.get(m.group(0), m.group(0)), body.strip("\n"))
-            body_lines = body.split("\n")
+            body_lines = _inline_form(body, tuple(op_cells)).format_map(rename).split("\n")
             if kind == LINEAR:
                 end_return = f"return {i + 1}"
                 body_lines = body_lines[:-1]  # its "return nxt"

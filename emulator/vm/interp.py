@@ -343,6 +343,7 @@ class Vm:
     def _warming(self, c: Clump, span: list[int]) -> Callable[[], int]:
         ops, kinds, blocks = c.ops, c.kinds, c.blocks
         first = span[0]
+        line = [ops[i] for i in span]  # each returns the index of the next (the last: where the line goes on)
         runs = 0
         hot = self.block_hot
 
@@ -352,9 +353,8 @@ class Vm:
             if runs >= hot:
                 blk = blocks[first] = build_block(ops, kinds, span)
                 return blk()
-            pc = first
-            for _ in span:
-                pc = ops[pc]()
+            for op in line:
+                pc = op()
             return pc
         return warm
 
