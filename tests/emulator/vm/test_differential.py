@@ -1,4 +1,4 @@
-"""Differential regression of the program VM against an independent model of the firmware (``tools/vmcheck.py``).
+"""Differential regression of the program VM against an independent model of the firmware (``tools/vmcheck``).
 
 ``differential/gen*.nbc`` are random programs the generator wrote (seeded); each ``.rxe`` is what nbc made of it,
 ``.sym`` nbc's symbol table, ``.json`` the results the model predicts; ``*_v5`` ones are compiled for file version 5
