@@ -4,7 +4,9 @@
 Each command is a fresh interpreter started exactly as the ``nxt-hil`` console script starts (``from hil.cli import
 main``), so the figure is what a user waits for: imports, the command's work (one second of virtual time for the
 lab, then its figure) and interpreter exit; ``lab nxtway --help`` (the lab's module and flags loaded, nothing run)
-is printed beside them to split start-up from the lab's own work.  The runs are interleaved — baseline, info, lab,
+is printed beside them to split start-up from the lab's own work, and ``matplotlib`` (its import alone: the floor
+of any command that draws a figure).  The children run with compiled-module caches (.pyc) as a user's Python writes
+them, even where the environment sets PYTHONDONTWRITEBYTECODE.  The runs are interleaved — baseline, info, lab,
 …, baseline, … — so a load change on a shared machine hits every command alike; each command's figure is the best of
 ``--repeat`` runs (the least disturbed one), the median is printed beside it.
 
@@ -48,16 +50,24 @@ def commands(out_dir: str) -> dict[str, list[str]]:
         "lab nxtway": [sys.executable, "-c", _CLI, "lab", "nxtway", "--duration", "1", "--out", out_dir],
         # start-up alone: the lab's module and flags loaded, nothing run (no target; it splits the lab's figure)
         "nxtway --help": [sys.executable, "-c", _CLI, "lab", "nxtway", "--help"],
+        # what matplotlib's import costs by itself (no target): the floor of any command that draws a figure
+        "matplotlib": [sys.executable, "-c", "import matplotlib.figure, matplotlib.backends.backend_agg"],
     }
 
 #: the commands issue 13 sets the 2x target for (the others are printed for the breakdown)
 TARGETED = ("info", "lab nxtway")
 
 
+#: a user's Python caches compiled modules (.pyc); a host that sets PYTHONDONTWRITEBYTECODE (this project's CI
+#: machines do) makes every run compile all of the project's modules from source again (~0.6 s here), which is not
+#: what a user waits for: the children run without it, and the warm-up writes the caches
+_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def _run(argv: list[str]) -> float:
     start = time.perf_counter()
     done = subprocess.run(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                          timeout=300)
+                          timeout=300, env=_ENV)
     elapsed = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"startup bench: {' '.join(argv[2:]) or argv} failed ({done.returncode}):\n{done.stderr}")
@@ -66,14 +76,15 @@ def _run(argv: list[str]) -> float:
 
 def _heavy(argv: list[str]) -> list[str]:
     code = _REPORT.format(heavy=HEAVY) + argv[2]
-    done = subprocess.run([argv[0], "-c", code, *argv[3:]], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    done = subprocess.run([argv[0], "-c", code, *argv[3:]], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env=_ENV)
     line = next((x for x in done.stderr.splitlines() if x.startswith("HEAVY ")), "HEAVY ?")
     return line.removeprefix("HEAVY ")
 
 
 def _slowest_imports(argv: list[str], n: int = 6) -> list[tuple[float, str]]:
     done = subprocess.run([argv[0], "-X", "importtime", *argv[1:]], cwd=ROOT, capture_output=True, text=True,
-                          timeout=300)
+                          timeout=300, env=_ENV)
     top: list[tuple[float, str]] = []
     for line in done.stderr.splitlines():
         if line.startswith("import time:") and "|" in line and not line.endswith("package"):
@@ -100,8 +111,9 @@ def main(argv: list[str] | None = None) -> int:
             for name, cmd in cmds.items():
                 times[name].append(_run(cmd))
         base = min(times["baseline"])
+        load = "{:.1f} {:.1f} {:.1f}".format(*os.getloadavg())
         print(f"start-up, best of {args.repeat} interleaved runs ({platform.python_implementation()} "
-              f"{platform.python_version()}, {os.cpu_count()} CPUs)")
+              f"{platform.python_version()}, {os.cpu_count()} CPUs, load average {load}; .pyc cached)")
         print(f"{'command':<14} {'best s':>8} {'median s':>9} {'× baseline':>11}")
         failed = False
         for name, values in times.items():
