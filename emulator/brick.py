@@ -49,6 +49,9 @@ log = logging.getLogger("emulator.brick")
 TURNAROUND_PASSES = 1
 #: While the brick is busy, ``run_for`` looks again whether it has become idle after this many ticks.
 _TICKS_BETWEEN_IDLE_CHECKS = 8
+#: While the brick is not steady, ``run_for`` ticks one pass and asks again this many times, then ticks
+#: _TICKS_BETWEEN_IDLE_CHECKS passes between its checks (a regulated ramp, a running program …).
+_STEADY_RETRIES = 2
 #: (system bit, opcode) of the commands a client polls with, which only read: they cannot give a quiescent brick
 #: work, so the real-time brick skips the idle check after them (the pacer would notice within IDLE_REVISIT_MS).
 _QUERIES = frozenset((int(c.system), c.opcode) for c in (BY_NAME[name] for name in (
@@ -56,6 +59,14 @@ _QUERIES = frozenset((int(c.system), c.opcode) for c in (BY_NAME[name] for name 
     "ReadIOMap", "GetFirmwareVersion", "GetDeviceInfo", "BTGetAddress", "PollCommandLength", "GetProperty")))
 
 Tracer = Callable[[str, bytes, int], None]
+
+
+def _idle_then_tick(module) -> Callable[[int], int] | None:
+    """A steady check for a module without one: its idle passes, then an ordinary pass (None: no idle check)."""
+    idle_ms = getattr(module, "idle_ms", None)
+    if idle_ms is None:
+        return None
+    return lambda now_ms: idle_ms(now_ms) + 1
 
 
 def _construct(cls, available: dict[str, Any]):
@@ -136,6 +147,13 @@ class VirtualBrick:
         self._idle_checks = [getattr(m, "idle_ms", None) for m in ticked]
         self._skips = [m.skip for m in ticked if hasattr(m, "skip")]
         self._can_idle = all(self._idle_checks) and all(hasattr(p, "idle") for p in self.world.plants)
+        # Steady stretches (docs/architecture.md, "Steady passes"): a module that is not idle may still know that
+        # the next passes only count (motors at a held PWM, a sensor read whose value only the last pass keeps);
+        # such a stretch runs as held passes (module counters, the world's held steps) and one ordinary last pass.
+        # A module without steady_ms holds only while idle (idle_ms, its skip).
+        self._steady_checks = [getattr(m, "steady_ms", None) or _idle_then_tick(m) for m in ticked]
+        self._holds = [getattr(m, "hold", None) or m.skip for m in ticked if hasattr(m, "hold") or hasattr(m, "skip")]
+        self._can_hold = all(self._steady_checks) and hasattr(self.world, "advance_held")
         # The idle horizon (run_for): brick ms before which every pass is known idle, or -1.  Kept only while the
         # brick is on the real-time clock, where telegrams and passes are all that change it (a served brick): each
         # request then catches the brick up by a pass, and the horizon makes that O(1) instead of asking every
@@ -232,6 +250,7 @@ class VirtualBrick:
             try:
                 tick = self._pass
                 can_idle = self._can_idle
+                misses = 0 if self._can_hold else _STEADY_RETRIES
                 while left > 0:
                     if not can_idle:
                         ahead = 0
@@ -247,12 +266,60 @@ class VirtualBrick:
                         left -= n
                         continue
                     self._idle_until = -1
-                    n = left if left < _TICKS_BETWEEN_IDLE_CHECKS else _TICKS_BETWEEN_IDLE_CHECKS
+                    if left > 1 and misses < _STEADY_RETRIES:
+                        h = self._steady_passes(left)
+                        if h > 1:
+                            self._hold(h)
+                            left -= h
+                            misses = 0
+                            continue
+                        misses += 1
+                        n = 1  # a pass often ends what keeps the brick from steady (pending updates, a new PWM)
+                    else:
+                        n = left if left < _TICKS_BETWEEN_IDLE_CHECKS else _TICKS_BETWEEN_IDLE_CHECKS
+                        if misses and self._can_hold:
+                            misses = _STEADY_RETRIES - 1  # one check after each batch of ticks
                     for _ in range(n):
                         tick()
                     left -= n
             finally:
                 self._advancing = advancing
+
+    def _steady_passes(self, limit: int) -> int:
+        """``h`` ≤ ``limit``: the next ``h`` passes may run as ``h − 1`` held passes and one ordinary pass
+        (:meth:`_hold`); 1 when they may not.  Every module and the world must agree, and the held passes' random
+        draws must keep the order ticking gives them: only one port's device may draw, and then no plant."""
+        if self.samba:
+            return 1
+        world = self.world
+        h = world.steady_steps(limit)
+        if h < 2:
+            return 1
+        now = self._now_ms
+        for check in self._steady_checks:
+            k = check(now)
+            if k < h:
+                if k < 2:
+                    return 1
+                h = k
+        drawing = self.input.drawing_ports()
+        if drawing and (drawing > 1 or world.draws_per_step() != 0):
+            return 1
+        return h
+
+    def _hold(self, h: int) -> None:
+        """``h − 1`` held passes — each module advances its counters (``hold``/``skip``), the devices skip the
+        readings nobody sees, the world steps with the motors driven as the output module drives them — then one
+        ordinary pass, which reads the encoders and sensors and brings every counter up to date.  The result is
+        the one of ticking ``h`` passes (tests/emulator/test_batch.py compares every observable)."""
+        now = self._now_ms
+        m = h - 1
+        drives = self.output.held_drives()
+        for hold in self._holds:
+            hold(m, now)
+        self.world.advance_held(m, 0.001, drives)
+        self._now_ms = now + m
+        self._pass()
 
     def idle_ms(self) -> int:
         """How many passes from now provably change nothing but time counters (0: the next pass is needed).

@@ -204,6 +204,32 @@ class HiTechnicGyroDevice:
         self.gyro = gyro
         self.stepped_by_world = stepped_by_world
         self._last_ms: int | None = None
+        # a constant or a marked plant signal: reading it draws nothing, so unseen readings can be skipped
+        self._pure_source = not callable(rate_source) or bool(getattr(rate_source, "pure", False))
+
+    @property
+    def read_draws(self) -> int | None:
+        """Random numbers one reading draws, or None when unseen readings cannot be skipped (a source that may
+        draw or depend on being read; the fallback gyro model)."""
+        gyro = self.gyro
+        if not self._pure_source or not hasattr(gyro, "skip_readings"):
+            return None
+        return gyro.draws_per_reading + (0 if self.stepped_by_world else gyro.draws_per_step)
+
+    def skip_reads(self, n: int, now_ms: int) -> None:
+        """``n`` readings at ``now_ms``, ``now_ms + 1`` … that nobody sees (the input module's steady passes): the
+        drift clock and the rng stream end where ``n`` calls of :meth:`raw_adc` leave them."""
+        if n <= 0:
+            return
+        if self.stepped_by_world:
+            first = dt = None
+        else:
+            last = self._last_ms
+            first = (now_ms - last) / 1000.0 if last is not None and now_ms > last else None
+            dt = 1 / 1000.0  # (m − (m − 1)) / 1000.0, as raw_adc computes it
+            self._last_ms = now_ms + n - 1
+        self._t_s = (now_ms + n - 1) / 1000.0
+        self.gyro.skip_readings(n, dt, first)
 
     def raw_adc(self, now_ms: int) -> int:
         if not self.stepped_by_world:
@@ -338,7 +364,7 @@ def resolve_signal(world: Any, name: str) -> Callable[[], float]:
         attr = name[name.index("_") + 1:]
         motor = getattr(world, "motors", {}).get(port)
         if motor is not None and hasattr(motor, attr):
-            return lambda: float(getattr(motor, attr))
+            return _pure(lambda: float(getattr(motor, attr)))
     plants = getattr(world, "plants", [])
     if name.startswith("p") and "_" in name and name[1:name.index("_")].isdigit():
         idx = int(name[1:name.index("_")])
@@ -347,7 +373,8 @@ def resolve_signal(world: Any, name: str) -> Callable[[], float]:
         if plant is not None and isinstance(getattr(type(plant), key, None), property):
             # the property itself, whether observe() logs it (the same value, without building its dict at every
             # reading) or not (e.g. the cart's sensor_angle_deg, with its zero offset and noise)
-            return lambda: float(getattr(plant, key))
+            getter = lambda: float(getattr(plant, key))  # noqa: E731
+            return getter if key in getattr(plant, "random_signals", ()) else _pure(getter)
         obs = getattr(plant, "observe", None)
         if obs is not None and key in obs():
             return lambda: float(obs()[key])  # only that plant's observe(), not the whole world's
@@ -355,6 +382,13 @@ def resolve_signal(world: Any, name: str) -> Callable[[], float]:
     if name not in keys:
         raise ValueError(f"sensor source {name!r} is not a plant signal; world.observe() has: {', '.join(keys)}")
     return lambda: float(world.observe()[name])
+
+
+def _pure(getter: Callable[[], float]) -> Callable[[], float]:
+    """Mark a signal getter whose reading changes nothing (no random draw): a device may skip its unseen readings
+    (the brick's steady passes, ``skip_reads``)."""
+    getter.pure = True  # type: ignore[attr-defined]
+    return getter
 
 
 def _source_param(params: dict, key: str, world: Any, default: Any) -> Any:

@@ -85,6 +85,8 @@ _LOWSPEED_TYPES = frozenset((int(_T.LOWSPEED), int(_T.LOWSPEED_9V)))
 _RAW, _BOOLEAN, _TRANSITION, _PERIOD = int(_M.RAW), int(_M.BOOLEAN), int(_M.TRANSITIONCNT), int(_M.PERIODCOUNTER)
 _PCT, _CELSIUS, _FAHRENHEIT, _ANGLESTEPS = int(_M.PCTFULLSCALE), int(_M.CELSIUS), int(_M.FAHRENHEIT), \
     int(_M.ANGLESTEPS)
+#: the scaling modes whose value, with slope 0, depends on the last reading only (no count, edge or angle state)
+_MEMORYLESS = frozenset((_RAW, _BOOLEAN, _PCT, _CELSIUS, _FAHRENHEIT))
 
 # --- the IO map layout is defined once, in nxt_proto.iomap (§3) ---------------------------------------------
 _RECORD, _RECORD_FIELDS = struct_of(INPUT_RECORD)
@@ -207,6 +209,54 @@ class Input:
             else:
                 p.invalid_timer = 0
                 p.invalid = 0
+
+    # --- steady: passes whose readings nobody sees until the last one -----------------------------------------
+    def steady_ms(self, now_ms: int) -> int:
+        """How many passes from ``now_ms`` may run as held passes and one ordinary last pass (the brick's steady
+        stretch, docs/architecture.md): unlimited when every port that reads its device computes its values from
+        that reading alone — RAW, BOOLEAN, PCTFULLSCALE, CELSIUS or FAHRENHEIT with slope 0, so the last pass
+        overwrites whatever the held ones would have left — and its device can skip unseen readings
+        (``read_draws``/``skip_reads``, emulator/devices.py); a port still in its invalid time limits it to
+        the pass that makes the data valid; a pending type change, a counting, edge-detecting or angle mode, or a
+        device that cannot skip: 1 (tick)."""
+        ahead = IDLE_FOREVER_MS
+        for p in self._ports:
+            t = p.type
+            if t != p.old_type:
+                return 1
+            if t not in _COMPUTED:
+                continue
+            if p.invalid_timer and p.invalid:  # no reading before the pass that ends the invalid time
+                if p.invalid_timer < ahead:
+                    ahead = p.invalid_timer
+                continue
+            if p.mode & SENSOR_SLOPE_MASK or p.mode & SENSOR_MODE_MASK not in _MEMORYLESS:
+                return 1
+            if t == _CUSTOM and self._custom_pins(p) != p.pins:
+                return 1
+            if p.adc is not _unconnected_adc and getattr(p.device, "read_draws", None) is None \
+                    and type(p.device) is not NoDevice:
+                return 1
+        return ahead
+
+    def drawing_ports(self) -> int:
+        """How many ports' skipped readings draw random numbers in the held passes (the brick keeps the rng stream
+        in ticking's order only when that is at most one, and no plant draws)."""
+        total = 0
+        for p in self._ports:
+            if p.type in _COMPUTED and not (p.invalid_timer and p.invalid) and getattr(p.device, "read_draws", None):
+                total += 1
+        return total
+
+    def hold(self, n: int, now_ms: int) -> None:
+        """``n`` held passes (within :meth:`steady_ms`): the invalid timers count down as in :meth:`skip`, and each
+        reading port's device skips the ``n`` readings those passes would have made."""
+        for p in self._ports:
+            if p.type in _COMPUTED and not (p.invalid_timer and p.invalid):  # the ports that read on these passes
+                skip = getattr(p.device, "skip_reads", None)
+                if skip is not None:
+                    skip(n, now_ms)
+        self.skip(n, now_ms)
 
     def _setup_type(self, p: _InPort, t: int) -> None:
         if t in (_T.SOUND_DB, _T.SOUND_DBA):

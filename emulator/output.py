@@ -69,6 +69,9 @@ REGULATION_TIME_MS = 100  #: the regulator runs when its counter exceeds this: e
 MIN_MOVEMENT_POWER = 10
 MAX_COUNT_TO_RUN = 10_000_000  #: an unlimited motor's TachoCount wraps to 0 above this (fw)
 DEFAULT_PWN_FREQ = 8  #: PwnFreq IO-map byte (kHz); stored only
+#: a RUNNING count this close to MAX_COUNT_TO_RUN ticks (a held stretch of ≤ 101 passes at ≤ 1 turn per ms
+#: cannot reach the wrap, which the last pass would then see late)
+_STEADY_MARGIN = 101 * 360
 
 # --- the IO map layout is defined once, in nxt_proto.iomap (§3) ---------------------------------------------
 _RECORD, _RECORD_FIELDS = struct_of(OUTPUT_RECORD)
@@ -241,6 +244,54 @@ class Output:
                 p.reg_time = (n - to_wrap) % period
             else:
                 p.reg_time += n
+
+    # --- steady: passes that only count while the motors turn ------------------------------------------------
+    def steady_ms(self, now_ms: int) -> int:
+        """How many passes from ``now_ms`` may run as held passes and one ordinary last pass (the brick's steady
+        stretch, docs/architecture.md): every port sends its motor the same PWM and brake each pass and changes
+        nothing but counters that the last pass brings up to date from its encoder reading — no update pending,
+        RunState read back live, and either IDLE at rest (speeds 0, coasting), RUNNING without a tacho limit
+        (unregulated at its power, or regulated: its regulator acts only in the pass where ``reg_time`` wraps) or
+        a RunState no handler runs for.  A port with a motor (or a regulator) limits the stretch to the pass where
+        its regulation timer wraps, which is then the ordinary pass (it clears ``delta`` and regulates with the
+        encoder as read there); a synchronised port to the pass before (the pair's regulation reads the partner's
+        count of the previous pass).  Ramps, a tacho limit, a count near the 10,000,000 wrap or an IDLE port still
+        walking its PWM down: 1 (tick)."""
+        ahead = IDLE_FOREVER_MS
+        motors = self._motors
+        for i, p in enumerate(self._ports):
+            if p.flags & 0x7F or (not p.flags & PENDING_UPDATES and p.run_state_io != p.run_state):
+                return 1
+            state = p.run_state
+            if state == _RUNNING:
+                if not p.run_forever or p.tacho > MAX_COUNT_TO_RUN - _STEADY_MARGIN:
+                    return 1
+                if not p.regulation and p.actual_speed != p.target_speed:
+                    return 1
+            elif state == _IDLE:
+                if p.actual_speed or p.target_speed or p.set_speed or p.brake:
+                    return 1
+            elif state == _RAMPUP or state == _RAMPDOWN:
+                return 1
+            if p.regulation & _REG_SYNC:
+                # the pair is regulated on both ports' BlockTachoCounts as the lower port's pass sees them, its
+                # partner's from the pass before: the stretch ends before that pass, so both are ordinary passes
+                left = REGULATION_TIME_MS - p.reg_time
+            elif motors[i] is not None or p.regulation:
+                left = REGULATION_TIME_MS + 1 - p.reg_time
+            else:
+                continue
+            if left < ahead:
+                ahead = left
+        return ahead if ahead > 1 else 1
+
+    def held_drives(self) -> list[tuple[Any, int, bool]]:
+        """``(motor, pwm, brake)`` the held passes send (what :meth:`tick` would send in each of them)."""
+        return [(m, p.actual_speed, p.brake) for m, p in zip(self._motors, self._ports) if m is not None]
+
+    #: held passes (within :meth:`steady_ms`) advance what idle ones do: the regulation timers; the last, ordinary
+    #: pass adds the encoder's whole movement to the counters
+    hold = skip
 
     # --- update flags (c_output cOutputCtrl) ------------------------------------------------------------------
     def _apply_flags(self, p: _Port) -> None:

@@ -87,6 +87,13 @@ class CartPendulumPlant:
     def motor_ports(self) -> dict[int, MotorPort]:
         return {self.params.motor_port: self.motor}
 
+    #: properties whose reading draws random numbers (a sensor source on them cannot skip unseen readings)
+    random_signals = frozenset({"sensor_angle_deg"})
+
+    @property
+    def draws_per_step(self) -> int:
+        return self.motor.draws_per_step
+
     def set_pendulum(self, angle_deg: float, rate_deg_per_s: float = 0.0) -> None:
         self._th = angle_deg * _RAD
         self._dth = rate_deg_per_s * _RAD

@@ -487,6 +487,11 @@ class MotorPlant(BridgeDrive):
         if self._noise > 0.0:
             self._current += self._noise * float(self._rng.standard_normal())
 
+    @property
+    def draws_per_step(self) -> int:
+        """Random numbers a step draws (the current noise): the brick's steady passes need to know (World)."""
+        return 1 if self._noise > 0.0 else 0
+
     def idle(self, driven: bool = True, dt_s: float = 0.001) -> bool:
         """True when a step of ``dt_s`` changes nothing: bridge off and coasting, shaft at rest and held there by
         friction, the load at rest in its play, no noise to draw, and the drive-delay queue in the steady state of

@@ -256,56 +256,215 @@ class NxtwayPlant:
             left._advance_pending(dt_s)
         if right._pending:
             right._advance_pending(dt_s)
-        vm = VMAX_SLOPE_V_PER_MV * vbat_mv - VMAX_OFFSET_V
-        if vm < 0.0:
-            vm = 0.0
-        vl, bl, vonl = self._motor_terms(left, vm)
-        vr, br, vonr = self._motor_terms(right, vm)
-        if not self.fallen:
-            nsub = max(1, math.ceil(dt_s / 0.001 - 1e-9))
-            h = dt_s / nsub
-            th, ps, ph = self._theta, self._psi, self._phi
-            d1, d2, d3 = self._dtheta, self._dpsi, self._dphi
-            f = self._deriv
-            for _ in range(nsub):
-                a1, b1, c1 = f(ps, d1, d2, d3, vl, vr, bl, br)
-                hh = 0.5 * h
-                a2, b2, c2 = f(ps + hh * d2, d1 + hh * a1, d2 + hh * b1, d3 + hh * c1, vl, vr, bl, br)
-                a3, b3, c3 = f(ps + hh * (d2 + hh * b1), d1 + hh * a2, d2 + hh * b2, d3 + hh * c2,
-                               vl, vr, bl, br)
-                a4, b4, c4 = f(ps + h * (d2 + hh * b2), d1 + h * a3, d2 + h * b3, d3 + h * c3, vl, vr, bl, br)
-                h6 = h / 6.0
-                # positions: x' = v, so the RK4 position increment uses the stage velocities
-                th += h6 * (d1 + 2 * (d1 + hh * a1) + 2 * (d1 + hh * a2) + (d1 + h * a3))
-                ps += h6 * (d2 + 2 * (d2 + hh * b1) + 2 * (d2 + hh * b2) + (d2 + h * b3))
-                ph += h6 * (d3 + 2 * (d3 + hh * c1) + 2 * (d3 + hh * c2) + (d3 + h * c3))
-                d1 += h6 * (a1 + 2 * a2 + 2 * a3 + a4)
-                d2 += h6 * (b1 + 2 * b2 + 2 * b3 + b4)
-                d3 += h6 * (c1 + 2 * c2 + 2 * c3 + c4)
-            self._theta, self._psi, self._phi = th, ps, ph
-            self._dtheta, self._dpsi, self._dphi = d1, d2, d3
-            if abs(ps) > self._fallen_rad:
-                self.fallen = True
-                self._psi = math.copysign(math.pi / 2, ps)
-                self._dtheta = self._dpsi = self._dphi = 0.0
+        self._integrate(1, dt_s, vbat_mv, None, 0.0, True)
+
+    # What the firmware's steady passes need (World.advance_held): no step draws random numbers.
+    draws_per_step = 0
+
+    def run_held(self, n: int, dt_s: float, drives, battery, base_current_a: float, left_first: bool) -> None:
+        """``n`` steps of a :class:`~emulator.plants.world.World` holding this plant alone, each after the firmware
+        drove every motor with its held command (``drives``: ``(motor, pwm, brake)``), as ``n`` × (``drive`` then
+        ``World.step``) would do them, bit for bit, but in one loop (the world's clock is the caller's).
+
+        ``battery`` is the world's pack (its voltage feeds each step, the motors' supply currents plus
+        ``base_current_a`` drain it, summed left motor first when ``left_first``).  The bridges' drive-delay queues
+        are run command by command until they stop changing (a fixed point of drive + step); from then on the
+        applied PWM is constant and the loop integrates without them."""
+        k = 0
+        motors = [m for m, _, _ in drives]
+        while k < n:
+            before = [(m._pwm, m._brake, [tuple(c) for c in m._pending]) for m in motors]
+            for m, pwm, brake in drives:
+                m.drive(pwm, brake)
+            v = battery.open_circuit_mv - battery.current_a * battery._r_mohm
+            self.step(dt_s, v if v > 0.0 else 0.0)
+            first, second = (self.left, self.right) if left_first else (self.right, self.left)
+            current = base_current_a
+            current += first._supply
+            current += second._supply
+            battery.step(dt_s, current)
+            k += 1
+            if before == [(m._pwm, m._brake, [tuple(c) for c in m._pending]) for m in motors]:
+                break  # every bridge is at its fixed point: drive + step no longer change it
+        if k < n:
+            self._integrate(n - k, dt_s, 0.0, battery, base_current_a, left_first)
+
+    def _integrate(self, n: int, dt_s: float, vbat_mv: float, battery, base_current_a: float,
+                   left_first: bool) -> None:
+        """``n`` steps with the bridges' applied PWM and brake as they are: the RK4 of :meth:`_deriv` inlined, and
+        the same float operations in the same order as :meth:`_deriv`, :meth:`_motor_terms` and the motors'
+        current (so a step gives the same bits whichever way it is run).  ``battery`` None: one step at
+        ``vbat_mv``; else every step reads the pack's terminal voltage and drains it as ``World.step`` does."""
+        left, right = self.left, self.right
+        pwm_l, pwm_r = left._pwm, right._pwm
+        brake_l, brake_r = left._brake, right._brake
+        duty_l = (pwm_l if pwm_l >= 0 else -pwm_l) * 0.01
+        duty_r = (pwm_r if pwm_r >= 0 else -pwm_r) * 0.01
+        be, fm = self._be, self._fm
+        bl = be + fm if brake_l else duty_l * be + fm
+        br = be + fm if brake_r else duty_r * be + fm
+        alpha = self._alpha
+        ht = self._half_track
+        hl = -1 * ht  # the wheels' side * half track, as NxtwayMotor.speed_deg_per_s multiplies them
+        hr = 1 * ht
+        fw = self._fw
+        mlr, mgl, ml2 = self._mlr, self._mgl, self._ml2
+        n2jm2, e11, e22 = self._n2jm2, self._e11, self._e22
+        e1122 = e11 * e22
+        jphi0 = self._jphi0
+        ml2x2 = 2.0 * ml2
+        fallen_rad = self._fallen_rad
+        nsub = max(1, math.ceil(dt_s / 0.001 - 1e-9))
+        h = dt_s / nsub
+        hh = 0.5 * h
+        h6 = h / 6.0
         rm = self.params.rm_ohm
         kb = self.params.kb_v_s_per_rad * self.params.n
-        for motor, v_avg, v_on in ((left, vl, vonl), (right, vr, vonr)):
-            emf = kb * motor.speed_deg_per_s * _RAD
-            pwm = motor._pwm
-            if pwm == 0:
-                motor._current = -emf / rm if motor._brake else 0.0
-                motor._supply = 0.0
+        sin, cos = math.sin, math.cos
+        th, ps, ph = self._theta, self._psi, self._phi
+        d1, d2, d3 = self._dtheta, self._dpsi, self._dphi
+        fallen = self.fallen
+        if battery is not None:
+            voc = battery.open_circuit_mv
+            cur = battery.current_a
+            r_mohm = battery._r_mohm
+            k_dis = battery.params.discharge_mv_per_as
+            floor_mv = battery.params.min_open_circuit_mv
+        sup_l = sup_r = cur_l = cur_r = 0.0
+        for _ in range(n):
+            if battery is not None:
+                v = voc - cur * r_mohm
+                vbat_mv = v if v > 0.0 else 0.0
+            vm = VMAX_SLOPE_V_PER_MV * vbat_mv - VMAX_OFFSET_V
+            if vm < 0.0:
+                vm = 0.0
+            von_l = vm if pwm_l >= 0 else -vm
+            von_r = vm if pwm_r >= 0 else -vm
+            vl = duty_l * von_l
+            vr = duty_r * von_r
+            avl = alpha * vl
+            avr = alpha * vr
+            if not fallen:
+                for _ in range(nsub):
+                    # stage 1 (each stage is _deriv(psi, dth, dps, dph, ...) written out)
+                    sp = sin(ps)
+                    cp = cos(ps)
+                    wl = d1 - ht * d3
+                    wr = d1 + ht * d3
+                    tl = avl - bl * (wl - d2)
+                    tr = avr - br * (wr - d2)
+                    f_th = tl + tr - fw * (wl + wr) + mlr * d2 * d2 * sp
+                    f_ps = -(tl + tr) + mgl * sp + ml2 * d3 * d3 * sp * cp
+                    e12 = mlr * cp - n2jm2
+                    det = e1122 - e12 * e12
+                    a1 = (e22 * f_th - e12 * f_ps) / det
+                    b1 = (e11 * f_ps - e12 * f_th) / det
+                    c1 = (ht * (tr - tl - fw * (wr - wl)) - ml2x2 * d2 * d3 * sp * cp) / (jphi0 + ml2 * sp * sp)
+                    # stage 2
+                    x2 = d1 + hh * a1
+                    y2 = d2 + hh * b1
+                    z2 = d3 + hh * c1
+                    q = ps + hh * d2
+                    sp = sin(q)
+                    cp = cos(q)
+                    wl = x2 - ht * z2
+                    wr = x2 + ht * z2
+                    tl = avl - bl * (wl - y2)
+                    tr = avr - br * (wr - y2)
+                    f_th = tl + tr - fw * (wl + wr) + mlr * y2 * y2 * sp
+                    f_ps = -(tl + tr) + mgl * sp + ml2 * z2 * z2 * sp * cp
+                    e12 = mlr * cp - n2jm2
+                    det = e1122 - e12 * e12
+                    a2 = (e22 * f_th - e12 * f_ps) / det
+                    b2 = (e11 * f_ps - e12 * f_th) / det
+                    c2 = (ht * (tr - tl - fw * (wr - wl)) - ml2x2 * y2 * z2 * sp * cp) / (jphi0 + ml2 * sp * sp)
+                    # stage 3
+                    x3 = d1 + hh * a2
+                    y3 = d2 + hh * b2
+                    z3 = d3 + hh * c2
+                    q = ps + hh * y2
+                    sp = sin(q)
+                    cp = cos(q)
+                    wl = x3 - ht * z3
+                    wr = x3 + ht * z3
+                    tl = avl - bl * (wl - y3)
+                    tr = avr - br * (wr - y3)
+                    f_th = tl + tr - fw * (wl + wr) + mlr * y3 * y3 * sp
+                    f_ps = -(tl + tr) + mgl * sp + ml2 * z3 * z3 * sp * cp
+                    e12 = mlr * cp - n2jm2
+                    det = e1122 - e12 * e12
+                    a3 = (e22 * f_th - e12 * f_ps) / det
+                    b3 = (e11 * f_ps - e12 * f_th) / det
+                    c3 = (ht * (tr - tl - fw * (wr - wl)) - ml2x2 * y3 * z3 * sp * cp) / (jphi0 + ml2 * sp * sp)
+                    # stage 4
+                    x4 = d1 + h * a3
+                    y4 = d2 + h * b3
+                    z4 = d3 + h * c3
+                    q = ps + h * y3
+                    sp = sin(q)
+                    cp = cos(q)
+                    wl = x4 - ht * z4
+                    wr = x4 + ht * z4
+                    tl = avl - bl * (wl - y4)
+                    tr = avr - br * (wr - y4)
+                    f_th = tl + tr - fw * (wl + wr) + mlr * y4 * y4 * sp
+                    f_ps = -(tl + tr) + mgl * sp + ml2 * z4 * z4 * sp * cp
+                    e12 = mlr * cp - n2jm2
+                    det = e1122 - e12 * e12
+                    a4 = (e22 * f_th - e12 * f_ps) / det
+                    b4 = (e11 * f_ps - e12 * f_th) / det
+                    c4 = (ht * (tr - tl - fw * (wr - wl)) - ml2x2 * y4 * z4 * sp * cp) / (jphi0 + ml2 * sp * sp)
+                    # positions: x' = v, so the RK4 position increment uses the stage velocities
+                    th += h6 * (d1 + 2 * x2 + 2 * x3 + x4)
+                    ps += h6 * (d2 + 2 * y2 + 2 * y3 + y4)
+                    ph += h6 * (d3 + 2 * z2 + 2 * z3 + z4)
+                    d1 += h6 * (a1 + 2 * a2 + 2 * a3 + a4)
+                    d2 += h6 * (b1 + 2 * b2 + 2 * b3 + b4)
+                    d3 += h6 * (c1 + 2 * c2 + 2 * c3 + c4)
+                if abs(ps) > fallen_rad:
+                    fallen = True
+                    ps = math.copysign(math.pi / 2, ps)
+                    d1 = d2 = d3 = 0.0
+            # the motors' winding and battery currents (as MotorPlant.step); emf from the wheel speed in °/s
+            emf = kb * ((d1 + hl * d3 - d2) * _DEG) * _RAD
+            if pwm_l == 0:
+                cur_l = -emf / rm if brake_l else 0.0
+                sup_l = 0.0
+            elif brake_l:
+                cur_l = (vl - emf) / rm
+                sup_l = duty_l * (cur_l if pwm_l > 0 else -cur_l)
             else:
-                duty = abs(pwm) * 0.01
-                # battery current as in MotorPlant.step
-                if motor._brake:
-                    i = (v_avg - emf) / rm
-                    motor._supply = duty * (i if pwm > 0 else -i)
+                cur_l = duty_l * (von_l - emf) / rm
+                sup_l = cur_l if pwm_l > 0 else -cur_l
+            emf = kb * ((d1 + hr * d3 - d2) * _DEG) * _RAD
+            if pwm_r == 0:
+                cur_r = -emf / rm if brake_r else 0.0
+                sup_r = 0.0
+            elif brake_r:
+                cur_r = (vr - emf) / rm
+                sup_r = duty_r * (cur_r if pwm_r > 0 else -cur_r)
+            else:
+                cur_r = duty_r * (von_r - emf) / rm
+                sup_r = cur_r if pwm_r > 0 else -cur_r
+            if battery is not None:  # World.step: the quiescent current, then each motor's, then Battery.step
+                cur = base_current_a
+                if left_first:
+                    cur += sup_l
+                    cur += sup_r
                 else:
-                    i = duty * (v_on - emf) / rm
-                    motor._supply = i if pwm > 0 else -i
-                motor._current = i
+                    cur += sup_r
+                    cur += sup_l
+                if k_dis and cur > 0.0:
+                    v = voc - k_dis * cur * dt_s
+                    voc = v if v > floor_mv else floor_mv
+        self._theta, self._psi, self._phi = th, ps, ph
+        self._dtheta, self._dpsi, self._dphi = d1, d2, d3
+        self.fallen = fallen
+        left._current, left._supply = cur_l, sup_l
+        right._current, right._supply = cur_r, sup_r
+        if battery is not None:
+            battery.open_circuit_mv = voc
+            battery.current_a = cur
 
     def make_gyro(self, rng=None, **kwargs):
         """A HiTechnic gyro mounted to measure this robot's pitch rate (kwargs: see ``HiTechnicGyro``)."""

@@ -64,6 +64,42 @@ class HiTechnicGyro:
         return {}
 
     @property
+    def draws_per_step(self) -> int:
+        """Random numbers a :meth:`step` draws (the random-walk drift)."""
+        return 1 if self.drift_walk_counts_per_sqrt_s > 0.0 else 0
+
+    @property
+    def draws_per_reading(self) -> int:
+        """Random numbers a :meth:`raw_adc` draws (the white noise)."""
+        return 1 if self.noise_std_counts > 0.0 else 0
+
+    def skip_readings(self, n: int, dt_s: float | None, first_dt_s: float | None) -> None:
+        """``n`` × (:meth:`step`, then :meth:`raw_adc`) whose readings nobody sees (the brick's steady passes):
+        the drift clock, the random walk and the rng stream end where those calls leave them, bit for bit, without
+        computing a reading (numpy's ``standard_normal(size=k)`` yields the same numbers as ``k`` single draws).
+        The step before the first reading is ``first_dt_s``, the others ``dt_s``; None: no step (the gyro is a
+        world plant, or the first reading has no earlier one)."""
+        if n <= 0:
+            return
+        walk = self.drift_walk_counts_per_sqrt_s
+        noise = self.noise_std_counts > 0.0
+        steps = [first_dt_s] + [dt_s] * (n - 1)
+        per = (1 if noise else 0)
+        walks = walk > 0.0
+        drawn = sum(1 for s in steps if s is not None) * walks + n * per
+        z = self.rng.standard_normal(drawn).tolist() if drawn else ()
+        j = 0
+        t = self.t_s
+        for s in steps:
+            if s is not None:
+                t += s
+                if walks:
+                    self._walk += walk * s**0.5 * z[j]
+                    j += 1
+            j += per
+        self.t_s = t
+
+    @property
     def bias_counts(self) -> float:
         """Current true zero-rate output (offset + drift), unquantised."""
         return self.offset_counts + self.drift_counts_per_s * self.t_s + self._walk

@@ -42,6 +42,10 @@ class FreeMotors:
     def idle(self, driven: bool = True, dt_s: float = 0.001) -> bool:
         return all(m.idle(driven, dt_s) for m in self._list)
 
+    @property
+    def draws_per_step(self) -> int:
+        return sum(m.draws_per_step for m in self._list)
+
 
 class World:
     """The physical world. ``step(dt_s)`` steps every plant with the battery's terminal voltage, then the
@@ -80,6 +84,15 @@ class World:
         self._events: list[tuple[float, int, Callable[[], object]]] = []
         self._seq = 0
         self._schedules: list[tuple[MotorPlant, TorqueSchedule]] = []
+        # advance_held's one-loop path: a world of one plant that can run held steps itself (the NXTway-GS robot)
+        self._held_plant = None
+        self._held_left_first = True
+        if len(self.plants) == 1 and hasattr(self.plants[0], "run_held"):
+            plant = self.plants[0]
+            mine = [getattr(plant, "left", None), getattr(plant, "right", None)]
+            if sorted(map(id, self._motor_list)) == sorted(map(id, mine)):
+                self._held_plant = plant
+                self._held_left_first = self._motor_list[0] is mine[0]
 
     @classmethod
     def default(cls, rng=None, motor_params: MotorParams | None = None,
@@ -160,6 +173,53 @@ class World:
         for _ in range(n):
             t += dt_s
         self.t_s = t
+
+    # --- held steps: the firmware's steady passes (VirtualBrick.run_for, docs/architecture.md) ----------------
+    def steady_steps(self, limit: int, dt_s: float = 0.001) -> int:
+        """How many of the next ``limit`` steps may run as held steps and one ordinary last step: ``h`` such that
+        no timed event is due in the first ``h − 1`` steps (the ``h``-th may run one: it is an ordinary
+        :meth:`step`).  The float clock is advanced exactly as :meth:`step` advances it."""
+        events = self._events
+        if not events:
+            return limit
+        due = events[0][0]
+        t = self.t_s
+        k = 0
+        while k < limit - 1 and not due <= t + 1e-9:
+            t += dt_s
+            k += 1
+        return k + 1
+
+    def draws_per_step(self) -> int | None:
+        """Random numbers the plants draw in one step (None: a plant that cannot tell, counted as drawing)."""
+        total = 0
+        for plant in self.plants:
+            n = getattr(plant, "draws_per_step", None)
+            if n is None:
+                return None
+            total += n
+        return total
+
+    def advance_held(self, n: int, dt_s: float, drives) -> None:
+        """``n`` steps as ``n`` × (every motor in ``drives`` — ``(motor, pwm, brake)`` — driven with its command, then
+        :meth:`step`) would run them, for a stretch without timed events (:meth:`steady_steps`): the same float
+        operations, so the same plants, battery and clock.  A world of one plant with ``run_held`` (the NXTway-GS
+        robot) runs them in that plant's own loop; any other world steps as usual, without the firmware's pass."""
+        if n <= 0:
+            return
+        plant = self._held_plant
+        if plant is not None and not self._schedules:
+            plant.run_held(n, dt_s, drives, self.battery, self.quiescent_current_a, self._held_left_first)
+            t = self.t_s
+            for _ in range(n):
+                t += dt_s
+            self.t_s = t
+            return
+        step = self.step
+        for _ in range(n):
+            for motor, pwm, brake in drives:
+                motor.drive(pwm, brake)
+            step(dt_s)
 
     def run(self, duration_s: float, dt_s: float = 0.001) -> None:
         """Step ``round(duration_s / dt_s)`` times."""

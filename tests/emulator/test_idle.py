@@ -105,7 +105,9 @@ def test_sensors_that_read_every_pass_keep_the_brick_ticking_and_match():
     a, b = _pair(NOISY)
     _set_modes(a, b)
     ticked = _advance(a, b, 1200)
-    assert ticked == 1200  # touch and light are read each ms: nothing to skip
+    # touch and light are read each ms and their counting mode keeps history: nothing to skip but the invalid
+    # time after the type change (20 passes, run as held passes: test_batch.py)
+    assert 1200 - 20 <= ticked <= 1200
     assert _observe(a) == _observe(b)
     for port in (0, 2):  # back to no sensor: the brick is idle again and still matches
         _both(a, b, _req("SetInputMode", port=port, sensor_type=0, sensor_mode=0))
@@ -121,7 +123,9 @@ def test_a_noisy_gyro_read_on_demand_matches():
     assert _observe(a) == _observe(b)
     _both(a, b, _req("SetInputMode", port=1, sensor_type=0x08, sensor_mode=0x00))  # analog (SOUND_DBA)
     ticked = _advance(a, b, 600)
-    assert ticked == 600  # a noisy analog read each ms is not skippable
+    # a noisy analog read each ms is not idle, but steady: only the last pass's reading is seen, the skipped ones'
+    # noise is drawn in one go (test_batch.py), so the brick holds all but the passes its regulation timers wrap in
+    assert ticked < 60
     assert _observe(a) == _observe(b)
 
 
@@ -163,11 +167,13 @@ def test_samba_brick_idles_once_its_motors_settle():
     assert _observe(a) == _observe(b)
 
 
-def test_a_brick_with_a_plant_that_cannot_tell_always_ticks():
+def test_a_brick_with_a_plant_that_cannot_tell_is_never_idle():
     config = {"plant": "nxtway"}
     a, b = _pair(config)
     assert b.idle_ms() == 0
+    b._can_hold = False  # its steady stretches would be held instead (test_batch.py)
     assert _advance(a, b, 300) == 300
+    assert b.idle_ms() == 0
     assert _observe(a) == _observe(b)
 
 
