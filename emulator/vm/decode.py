@@ -1052,10 +1052,11 @@ class OpBuilder:
         src, port, prop = d.args
         self.node(src, "setin")
         get_port = self._port(port, "setin")
-        brick, v = self.vm.brick, self.v
+        brick, v, in_entry = self.vm.brick, self.v, ioprops.in_entry
 
         def op() -> int:
-            ioprops.set_in(brick, get_port(), prop, v[src])
+            p, name, store = in_entry(get_port(), prop)
+            setattr(brick.input.port_record(p), name, store(v[src]))
             return nxt
         return op
 
@@ -1063,10 +1064,11 @@ class OpBuilder:
         dst, port, prop = d.args
         n1 = self.node(dst, "getin")
         get_port = self._port(port, "getin")
-        brick, v, store, get_in = self.vm.brick, self.v, store_of(n1.code), ioprops.get_in
+        brick, v, store, in_entry = self.vm.brick, self.v, store_of(n1.code), ioprops.in_entry
 
         def op() -> int:
-            v[dst] = store(get_in(brick, get_port(), prop))
+            p, name, _ = in_entry(get_port(), prop)
+            v[dst] = store(getattr(brick.input.port_record(p), name))
             return nxt
         return op
 
@@ -1074,10 +1076,11 @@ class OpBuilder:
         dst, port, prop = d.args
         n1 = self.node(dst, "getout")
         get_port = self._port(port, "getout")
-        brick, v, store, get_out = self.vm.brick, self.v, store_of(n1.code), ioprops.get_out
+        brick, v, store, out_entry = self.vm.brick, self.v, store_of(n1.code), ioprops.out_entry
 
         def op() -> int:
-            v[dst] = store(get_out(brick, get_port(), prop))
+            p, name, _, _ = out_entry(get_port(), prop)
+            v[dst] = store(getattr(brick.output.port_record(p), name))
             return nxt
         return op
 
@@ -1091,6 +1094,17 @@ class OpBuilder:
             self.node(src, "setout")
         is_list = np_.code == T.ARRAY
         brick, v, ports_of, set_out = self.vm.brick, self.v, ioprops.ports_of, ioprops.set_out
+        per_port = ioprops.out_writes(tuple(prop for prop, _src in pairs))
+        if per_port is not None:  # every property a port's own: the writes are known per port
+            writes = [tuple((name, store, pairs[k][1]) for k, name, store in w) for w in per_port]
+
+            def op() -> int:
+                for p in ports_of(v[port], is_list):
+                    rec = brick.output.port_record(p)
+                    for name, store, src in writes[p]:
+                        setattr(rec, name, store(v[src]))
+                return nxt
+            return op
 
         def op() -> int:
             for p in ports_of(v[port], is_list):

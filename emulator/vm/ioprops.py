@@ -18,7 +18,8 @@ from .dataspace import TypeCode, store_of
 from .errors import FaultCode, VmFault
 from .opcodes import INPUT_PROPERTIES, OUTPUT_PROPERTIES
 
-__all__ = ["INPUT_FIELDS", "OUTPUT_FIELDS", "get_in", "set_in", "get_out", "set_out", "ports_of"]
+__all__ = ["INPUT_FIELDS", "OUTPUT_FIELDS", "in_entry", "out_entry", "get_in", "set_in", "get_out", "set_out",
+           "out_writes", "ports_of"]
 
 T = TypeCode
 #: input property id → (attribute of the Input module's port record, type in the IO map)
@@ -49,14 +50,18 @@ _OUT_TABLE = tuple((p, name, store_of(code), writable) for p in range(NO_OF_OUTP
                    for name, code, writable in OUTPUT_FIELDS)
 
 
-def _in_entry(port: int, prop: int) -> tuple[int, str, Callable[[Any], Any]]:
+def in_entry(port: int, prop: int) -> tuple[int, str, Callable[[Any], Any]]:
+    """(port, attribute of the Input module's port record, store) of ``prop`` at ``port``; ERR_INSTR beyond the
+    table."""
     index = (port & 0xFFFFFFFF) * IN_FPP + prop
     if not 0 <= index < IN_LIMIT:
         raise VmFault(FaultCode.ERR_INSTR, f"input port {port} property {prop}: outside the IO property table")
     return _IN_TABLE[index]
 
 
-def _out_entry(port: int, prop: int) -> tuple[int, str, Callable[[Any], Any], bool]:
+def out_entry(port: int, prop: int) -> tuple[int, str, Callable[[Any], Any], bool]:
+    """(port, attribute of the Output module's port record, store, writable by a program) of ``prop`` at
+    ``port``; ERR_INSTR beyond the table."""
     index = (port & 0xFFFFFFFF) * OUT_FPP + prop
     if not 0 <= index < OUT_LIMIT:
         raise VmFault(FaultCode.ERR_INSTR, f"output port {port} property {prop}: outside the IO property table")
@@ -64,26 +69,37 @@ def _out_entry(port: int, prop: int) -> tuple[int, str, Callable[[Any], Any], bo
 
 
 def get_in(brick, port: int, prop: int) -> int:
-    p, name, _ = _in_entry(port, prop)
+    p, name, _ = in_entry(port, prop)
     return getattr(brick.input.port_record(p), name)
 
 
 def set_in(brick, port: int, prop: int, value) -> None:
-    p, name, store = _in_entry(port, prop)
+    p, name, store = in_entry(port, prop)
     setattr(brick.input.port_record(p), name, store(value))
 
 
 def get_out(brick, port: int, prop: int) -> int:
-    p, name, _, _ = _out_entry(port, prop)
+    p, name, _, _ = out_entry(port, prop)
     return getattr(brick.output.port_record(p), name)
 
 
 def set_out(brick, port: int, prop: int, value) -> None:
     if prop >= OUT_LIMIT:
         raise VmFault(FaultCode.ERR_INSTR, f"setout: output property {prop} outside the IO property table")
-    p, name, store, writable = _out_entry(port, prop)
+    p, name, store, writable = out_entry(port, prop)
     if writable:
         setattr(brick.output.port_record(p), name, store(value))
+
+
+def out_writes(props: tuple[int, ...]) -> tuple[tuple[tuple[int, str, Callable[[Any], Any]], ...], ...] | None:
+    """For a SETOUT of properties ``props`` (all of them a port's own, < 15), per port 0–2 the writes it makes:
+    (index into ``props``, attribute, store) of each writable one, in order; None when a property reaches past
+    its port's (then :func:`set_out`, one by one, decides — and may fault)."""
+    if any(not 0 <= prop < OUT_FPP for prop in props):
+        return None
+    return tuple(tuple((k, name, store) for k, prop in enumerate(props)
+                       for _p, name, store, writable in (_OUT_TABLE[port * OUT_FPP + prop],) if writable)
+                 for port in range(NO_OF_OUTPUTS))
 
 
 def ports_of(value, is_list: bool) -> tuple[int, ...]:
