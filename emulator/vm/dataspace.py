@@ -428,7 +428,10 @@ class DataSpace:
             b = DV_BYTES + ((len(self.v[dsid]) * size + 3) & ~3)  # array_bytes of a flat array
         else:
             b = array_bytes(self.nodes[dsid], self.v[dsid])
-        used = self.used + b - self._bytes[dsid]
+        old = self._bytes[dsid]
+        if b == old and self.used < self.limit:  # the same 4-byte-aligned size: nothing changes
+            return
+        used = self.used + b - old
         self._bytes[dsid] = b
         self.used = used
         if used >= self.limit:

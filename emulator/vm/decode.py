@@ -577,6 +577,10 @@ class OpBuilder:
             return lambda: to_type(T.ULONG, v[dsid])
         return lambda: v[dsid] & 0xFFFFFFFF
 
+    def _int_scalar(self, dsid: int) -> bool:
+        """``dsid`` is an integer scalar's (an index read as ``v[dsid] & 0xFFFFFFFF``, as :meth:`_opt_index`)."""
+        return dsid != NOT_A_DS_ID and self.scalar(dsid) and self.nodes[dsid].code in INTEGER
+
     def op_index(self, d, nxt):
         dst, arr, idx = d.args
         n1, n2 = self.node(dst, "index"), self.node(arr, "index")
@@ -587,6 +591,16 @@ class OpBuilder:
         if n1.code in SCALAR and elem.code in SCALAR:
             t1 = n1.code
             same = t1 == elem.code
+            if same and self._int_scalar(idx):  # the common case, without the index reader's call
+
+                def op() -> int:
+                    i = v[idx] & 0xFFFFFFFF
+                    lst = v[arr]
+                    if i >= len(lst):
+                        raise VmFault(FaultCode.ERR_ARG, f"index {i} of an array of {len(lst)} (entry {arr})")
+                    v[dst] = lst[i]
+                    return nxt
+                return op
 
             def op() -> int:
                 i = get_i()
@@ -618,6 +632,15 @@ class OpBuilder:
             t = e1.code
             same = n4.code == t
             copy = bytearray if t == T.UBYTE else list
+            if same and dst == src and self._int_scalar(idx):  # in place (a log kept in an array)
+
+                def op() -> int:
+                    lst = v[src]
+                    i = v[idx] & 0xFFFFFFFF
+                    if i < len(lst):
+                        lst[i] = v[new]
+                    return nxt
+                return op
 
             def op() -> int:
                 lst = v[src]

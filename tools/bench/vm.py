@@ -17,14 +17,25 @@ Each run also records the process's CPU time (``time.process_time``): on a host 
 includes the time the process waited for a core, the CPU time does not, so ``brick s / CPU s`` is what an idle
 core would give (both are printed).
 
-Run: ``python tools/bench/vm.py [--repeat R]`` (best of R, default 3).
+The second part is a real program: ``nxt-hil lab nxtway --duration 1``'s on-brick run (``nxtway_gs.rxe``, issue 13
+item 4), each time in a fresh interpreter as the command runs it, so the decoding and the compiling of blocks are
+paid as a user pays them.  It prints the CPU seconds of the VM's start (``Vm()``: decoding, the system-call table's
+import, the templates' compiling), of its 1 ms passes (``Vm.tick``, with the hot blocks' compiling), and of the
+lab's whole ``run_program`` (the VM, every other firmware module and the physics), and the lab's own results, which
+a faster VM must not change.  ``--no-lab`` skips it.
+
+Run: ``python tools/bench/vm.py [--repeat R] [--no-lab]`` (best of R, default 3).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -94,11 +105,62 @@ def time_brick() -> tuple[float, float, float, dict[str, int]]:
     return sw.wall, sw.cpu, brick_s, {k: int(v) for k, v in values.items()}
 
 
+def lab_child() -> None:
+    """In a fresh interpreter: one 1 s on-brick nxtway lab with the VM's start and passes timed; JSON on stdout."""
+    from emulator.vm import interp
+    from hil.labs import nxtway
+
+    acc = {"start": 0.0, "passes": 0.0, "run_program": 0.0}
+    vms: list = []
+
+    def timed(fn, key):
+        def wrapper(*args, **kwargs):
+            c = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                acc[key] += time.process_time() - c
+        return wrapper
+
+    init, tick = interp.Vm.__init__, interp.Vm.tick
+
+    def vm_init(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        vms.append(self)
+    interp.Vm.__init__ = timed(vm_init, "start")
+    interp.Vm.tick = timed(tick, "passes")
+    nxtway.run_program = timed(nxtway.run_program, "run_program")
+    with tempfile.TemporaryDirectory() as out:
+        s = nxtway.run("emu://", out, mode="on-brick", duration_s=1.0, plots=False)
+    vm = vms[-1]
+    acc.update(instructions=vm.instructions, blocks=sum(1 for c in vm.clumps for b in c.blocks
+                                                        if getattr(b, "__name__", "") == "_blk"),
+               balanced=s["balanced"], max_abs_pitch_deg=s["max_abs_pitch_deg"],
+               wheel_final_deg=s["wheel_final_deg"], steps=s["vm"]["steps"], late=s["vm"]["late_periods"])
+    print(json.dumps(acc))
+
+
+def time_lab(repeat: int) -> tuple[dict, list[dict]]:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}  # .pyc as a user's machine has
+    runs = []
+    for _ in range(repeat + 1):  # the first run warms the .pyc files
+        out = subprocess.run([sys.executable, __file__, "--lab-child"], capture_output=True, text=True, env=env,
+                             check=True).stdout
+        runs.append(json.loads(out.strip().splitlines()[-1]))
+    runs = runs[1:]
+    return min(runs, key=lambda r: r["start"] + r["passes"]), runs
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                                  allow_abbrev=False)
     ap.add_argument("--repeat", type=int, default=3, help="best of R runs (default 3)")
+    ap.add_argument("--no-lab", action="store_true", help="skip the nxtway on-brick lab")
+    ap.add_argument("--lab-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.lab_child:
+        lab_child()
+        return 0
     print(f"machine: {platform.machine()} {platform.python_implementation()} {platform.python_version()}, "
           f"load average {os.getloadavg()[0]:.2f}")
     image = load_rxe(PROGRAM.read_bytes())
@@ -120,6 +182,16 @@ def main(argv=None) -> int:
           f"({br_cpu:.3f} s of CPU): {speed:.1f}× a real brick in wall time — {'PASS' if speed >= TARGET else 'FAIL'}; "
           f"{speed_cpu:.1f}× per CPU second (an idle core) — {'PASS' if speed_cpu >= TARGET else 'FAIL'} "
           f"(target ≥ {TARGET:.0f}×)")
+    if not args.no_lab:
+        lab, runs = time_lab(args.repeat)
+        results = {(r["balanced"], r["max_abs_pitch_deg"], r["wheel_final_deg"], r["steps"]) for r in runs}
+        print(f"nxtway lab, on-brick, 1 s (a fresh process each, best of {len(runs)}): VM start "
+              f"{lab['start']:.3f} s + passes {lab['passes']:.3f} s = {lab['start'] + lab['passes']:.3f} s of CPU "
+              f"({lab['instructions']:,} instructions, {lab['blocks']} blocks compiled); run_program "
+              f"{lab['run_program']:.3f} s of CPU")
+        print(f"  lab results: balanced={lab['balanced']} max |pitch| {lab['max_abs_pitch_deg']:.6f}° wheel "
+              f"{lab['wheel_final_deg']:.6f}° steps {lab['steps']} late {lab['late']}"
+              + ("" if len(results) == 1 else f" — the runs DIFFER: {sorted(results)}"))
     return 0
 
 
