@@ -3,11 +3,14 @@
 Each clump is decoded once, at program start (the style of MicroPython's vm.c and simavr: dispatch through a
 table, no per-instruction allocation).  A closure takes no argument and returns the index of the next
 instruction, or a negative scheduler status (see :mod:`emulator.vm.interp`) after it has saved the clump's pc.
-Scalar operands get specialised closures generated from small source templates (``v[d] = ((v[a] + v[b] +
-0x80000000) & 0xFFFFFFFF) - 0x80000000`` for an SLONG ADD) — one template per shape, compiled once per process;
-aggregates go through :mod:`emulator.vm.poly`.  Operands that cannot be resolved (an id past the DSTOC, a branch
-into the middle of an instruction) become closures that fault with ERR_INSTR when — and only if — they run, as
-the firmware faults at run time, not at load.
+Scalar operands get specialised functions generated from small source templates (``v[d] = ((v[a] + v[b] +
+0x80000000) & 0xFFFFFFFF) - 0x80000000`` for an SLONG ADD) — one template per shape, compiled once per process,
+its operands bound as defaults; aggregates go through :mod:`emulator.vm.poly`.  Operands that cannot be resolved
+(an id past the DSTOC, a branch into the middle of an instruction) become closures that fault with ERR_INSTR when —
+and only if — they run, as the firmware faults at run time, not at load.
+
+A straight line of instructions that runs often (:func:`block_span`; ``Vm.block_hot`` runs) is compiled into one
+function (:func:`build_block`): the templates' bodies one after the other, with the integer operands as constants.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
+from types import CodeType, FunctionType
 from typing import Any, NamedTuple
 
 from . import ioprops, poly
@@ -114,24 +118,37 @@ def decode_clump(code: list[int], start: int, end: int) -> list[Decoded]:
 _ENV: dict[str, Any] = {"f32": f32, "to_type": to_type, "VmFault": VmFault, "ERR_ARG": FaultCode.ERR_ARG,
                         "math": math, "SUSPEND": SUSPEND, "DONE": DONE, "ROTATE": ROTATE, "STOP": STOP,
                         "CONTINUE": CONTINUE}
-_FACTORIES: dict[tuple[str, tuple[str, ...]], Callable[..., Callable[[], int]]] = {}
+#: (template body, its operand names) → the compiled function and its globals
+_TEMPLATES: dict[tuple[str, tuple[str, ...]], tuple[CodeType, dict[str, Any]]] = {}
+#: a template's code → its body (so the block compiler can inline an op: template_of)
+_BODIES: dict[CodeType, str] = {}
 
 
 def make(body: str, **cells: Any) -> Callable[[], int]:
-    """A closure running ``body`` (Python statements) with ``cells`` bound; compiled once per template."""
+    """A function running ``body`` (Python statements) with ``cells`` bound as its parameters' defaults; compiled
+    once per template.  (Defaults, not a closure: one tuple per op instead of a cell per operand — a program's
+    thousand ops are that many fewer objects for the garbage collector — and the body reads locals.)"""
     names = tuple(sorted(cells))
     key = (body, names)
-    fac = _FACTORIES.get(key)
-    if fac is None:
-        lines = "\n".join("        " + line for line in body.strip("\n").split("\n"))
-        src = f"def _factory({', '.join(names)}):\n    def _op():\n{lines}\n    return _op\n"
+    entry = _TEMPLATES.get(key)
+    if entry is None:
+        lines = "\n".join("    " + line for line in body.strip("\n").split("\n"))
+        src = f"def _op({', '.join(names)}):\n{lines}\n"
         ns = dict(_ENV)
         exec(compile(src, f"<vm op {body.splitlines()[0][:40]}>", "exec"), ns)  # noqa: S102 — our own templates
-        fac = ns["_factory"]
-        _FACTORIES[key] = fac
-    op = fac(**cells)
-    op._tpl = (body, cells)  # for the block compiler (build_block)
-    return op
+        entry = _TEMPLATES[key] = (ns["_op"].__code__, ns)
+        _BODIES[entry[0]] = body
+    code, ns = entry
+    return FunctionType(code, ns, "_op", tuple(cells[n] for n in names))
+
+
+def template_of(op: Callable[[], int]) -> tuple[str, dict[str, Any]] | None:
+    """(body, operands) of an op :func:`make` built, else None."""
+    code = getattr(op, "__code__", None)
+    body = _BODIES.get(code)
+    if body is None:
+        return None
+    return body, dict(zip(code.co_varnames[:code.co_argcount], op.__defaults__))
 
 
 # --- blocks: straight-line runs of instructions compiled into one function -----------------------------------
@@ -171,7 +188,7 @@ def block_span(ops: list[Callable[[], int]], kinds: list[int], p: int) -> list[i
         span.append(i)
         kind = kinds[i]
         if kind == JUMP:
-            tpl = getattr(ops[i], "_tpl", None)
+            tpl = template_of(ops[i])
             if tpl is not None:  # an unconditional jump: the line goes on at its target
                 i = tpl[1]["tgt"]
                 continue
@@ -215,7 +232,7 @@ def build_block(ops: list[Callable[[], int]], kinds: list[int], span: list[int])
     for k, i in enumerate(span, 1):
         op = ops[i]
         kind = kinds[i]
-        tpl = getattr(op, "_tpl", None)
+        tpl = template_of(op)
         if kind == JUMP and tpl is not None:
             end_return = f"return {tpl[1]['tgt']}"
             continue
