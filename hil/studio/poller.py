@@ -20,6 +20,7 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from concurrent.futures import Future
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -82,8 +83,9 @@ class Telegram:
     data: bytes
     origin: str  #: "poll" (the studio's polling), "studio" (a command from the page), "client" (another client)
 
-    @property
+    @cached_property
     def text(self) -> str:
+        """The decoded telegram (computed once: the page shows the same ones many times)."""
         text = describe(self.data)
         d = self.data
         # a write to the emulator's Physics.mod: say what it sets (WriteIOMap: type, 0x95, id u32, offset u16, …)
@@ -109,12 +111,14 @@ class TelegramLog:
         self._clock = clock
         self._lock = threading.Lock()
         self.count = 0  #: telegrams seen, polling included
+        self.version = 0  #: telegrams seen, polling excluded (the list the page shows by default changed)
 
     def add(self, direction: str, data: bytes, origin: str | None = None) -> None:
         item = Telegram(self._clock(), direction, bytes(data), origin or _origin())
         with self._lock:
             (self._polling if item.origin == "poll" else self._items).append(item)
             self.count += 1
+            self.version += item.origin != "poll"
 
     def recent(self, n: int = 20, include_polling: bool = False) -> list[Telegram]:
         with self._lock:
@@ -163,6 +167,15 @@ class ScopeBuffer:
                 if k not in self.names:
                     self.names.append(k)
             return self._seq
+
+    def rate_hz(self, span: int = 100) -> float:
+        """Rows per second over the last ``span`` rows (the poll rate, or a lab's publishing rate); 50 before two."""
+        with self._lock:
+            n = min(span, len(self._rows))
+            if n < 2:
+                return 50.0
+            dt = self._rows[-1][1]["t_s"] - self._rows[-n][1]["t_s"]
+        return (n - 1) / dt if dt > 0 else 50.0
 
     def since(self, seq: int) -> tuple[int, list[dict[str, float]]]:
         """(last sequence number, the rows after ``seq``)."""
@@ -418,7 +431,10 @@ class BrickPoller:
             if not np.array_equal(screen, self.screen):
                 self.screen = screen
                 self.screen_version += 1
-        if self.is_emulator and self._is_due("physics", plan.physics_s, now):
+        # Physics.mod holds the robot's pitch (a scope signal, read at the plan's pace); without a robot only what
+        # is plugged in, which changes rarely
+        robot = bool(self.physics and self.physics["features"] & ph.FEATURE_PUSH)
+        if self.is_emulator and self._is_due("physics", plan.physics_s if robot else plan.slow_s, now):
             self.physics = ph.unpack(b.read_iomap(ph.MODULE_ID, 0, ph.IOMAP_SIZE))
         sensors = tuple(self._ultrasonic_reading(s, now) for s in sensors)
         snap = Snapshot(t, motors, sensors, self._battery, self._program,

@@ -1,7 +1,10 @@
 """The studio's page: one Bokeh document per browser tab, a thin view over a :class:`BrickPoller`.
 
-State flows one way: a periodic callback (20 per second) copies what the poller last read into the readouts, the
-screen and the scope's sources (``ColumnDataSource.stream``, so only new samples travel).  Commands flow the
+State flows one way: a periodic callback (25 per second) copies what the poller last read into the readouts, the
+screen and the scope's source (``ColumnDataSource.stream``, so only new samples travel).  An update sends only
+what changed — one stream message for both charts, a readout only when its text differs, the telegram list only
+when a telegram arrived — so an idle page costs nothing, and the browser (whose painting is what limits the rate
+on a loaded machine: docs/studio.md) spends its time on the charts.  Commands flow the
 other way: every widget callback hands a :class:`~hil.studio.controls.Controls` method to the poller's thread
 (:meth:`StudioView.do`); sliders are coalesced by key, so dragging sends the latest value, not every step.
 Everything here runs on the server's event loop; nothing blocks on the link.
@@ -50,11 +53,15 @@ from .signals import OUTPUT_LETTERS, SIGNAL_BY_NAME, SIGNALS, describe_mode, sen
 
 __all__ = ["StudioView", "UPDATE_MS", "DEFAULT_TRACES"]
 
-#: The page's update period: 20 updates a second (the scope streams at this rate).
-UPDATE_MS = 50
+#: The page's update period: 25 updates a second, so that the scope's ≥ 20 holds with the event loop's jitter
+#: (Tornado skips a periodic callback's missed slots: at 50 ms any late tick made it fewer than 20).
+UPDATE_MS = 40
 #: Text readouts change every this many updates (5 a second: as fast as one can read, and cheap for the browser,
-#: which re-lays out a text block at each change).
-READOUT_EVERY = 4
+#: which re-renders and re-lays out a text block at each change).
+READOUT_EVERY = 5
+#: The telegram list and the status line every this many updates (5 a second), the polling rate line once a second.
+TELEGRAMS_EVERY = 5
+RATE_EVERY = 25
 #: What the two scope charts show when the page opens (lab 2.1: the regulated motor's speed, and its PWM).
 DEFAULT_TRACES = (["A.speed_deg_per_s"], ["A.pwm_percent", "A.power"])
 #: … and with the balancing robot: its pitch, and the PWM of its wheels (B, C).
@@ -62,7 +69,10 @@ ROBOT_TRACES = (["pitch_deg"], ["B.pwm_percent", "C.pwm_percent"])
 _WINDOWS_S = ("5", "10", "30", "60")
 #: The push buttons' impulse on the robot's pitch rate: the balancer of examples/nxtway.toml catches it (≈ 3° of tilt).
 PUSH_DEG_PER_S = 60.0
-_ROLLOVER = 60 * 60  # samples kept per chart: 60 s at 60 samples/s
+#: The browser keeps the rows of the chosen window and this much more (a fraction of it): each stream costs the
+#: browser O(rows) per line (BokehJS re-indexes and re-draws the whole source), so not the whole minute at 10 s.
+#: Pausing loads everything the poller still holds, to scroll back through; resuming trims it again.
+_WINDOW_MARGIN = 0.25
 _LCD = ["#c7d6a0", "#20301f"]  # the NXT's green LCD: pixel off, pixel on
 #: per plugged device kind: (label, unit, low, high, step, start) of its emulator control
 _DEVICE_CONTROLS = {
@@ -86,6 +96,8 @@ CSS = """
 .title { font-size: 20px; font-weight: 700; color: #1f3a5f; }
 table.tg { border-collapse: collapse; font-size: 12px; font-family: ui-monospace, monospace; width: 100%; }
 table.tg td { padding: 1px 6px; border-bottom: 1px solid #eee; vertical-align: top; }
+.legend { display: flex; flex-wrap: wrap; gap: 4px 16px; font-size: 12px; color: #24292f; }
+.legend .swatch { display: inline-block; width: 22px; height: 3px; margin: 0 6px 3px 0; vertical-align: middle; }
 td.client { color: #8250df; } td.studio { color: #0969da; } td.poll { color: #8c959f; }
 """
 
@@ -119,6 +131,9 @@ class StudioView:
         self._seq = 0
         self._screen_version = -1
         self._tick = 0
+        self._readout_due = 0  # the tick from which the next new snapshot is shown in the readouts
+        self._shown_snap = None
+        self._telegrams_shown: tuple[int, bool] | None = None  # (log version, polling shown) of the list on the page
         self._texts: dict[int, str] = {}
         self.paused = False
         physics = poller.physics if poller.is_emulator else None
@@ -269,23 +284,29 @@ class StudioView:
 
     def _scope_panel(self):
         # only the columns of lines on a chart travel: a column is added when its signal is first chosen
-        self.scope_source = ColumnDataSource({"t_s": []})
-        self.x_range = DataRange1d(follow="end", follow_interval=10.0, range_padding=0, only_visible=True)
-        self.charts, self.choosers, self.lines = [], [], []
+        self.scope_source = ColumnDataSource({"t_s": []}, name="scope-data")
+        # The ranges follow the data in the browser, which would send every new start/end back to the server
+        # (a PATCH-DOC and its reply per frame, for nothing: the server never reads them): not synced back.
+        self.x_range = DataRange1d(follow="end", follow_interval=10.0, range_padding=0, only_visible=True,
+                                   syncable=False)
+        self.charts, self.choosers, self.lines, self.legends = [], [], [], []
         robot = bool(self.physics0 and self.physics0["features"] & ph.FEATURE_PUSH)
         for i, traces in enumerate(ROBOT_TRACES if robot else DEFAULT_TRACES):
-            fig = figure(height=230, width=1100, x_range=self.x_range, min_border_left=70,
-                         tools="xpan,xwheel_zoom,box_zoom,reset,save",
-                         active_scroll="xwheel_zoom", x_axis_label="time [s]", title=f"scope {i + 1}")
+            fig = figure(height=230, width=1100, x_range=self.x_range, y_range=DataRange1d(syncable=False),
+                         min_border_left=70, tools="xpan,xwheel_zoom,box_zoom,reset,save",
+                         active_scroll="xwheel_zoom", x_axis_label="time [s]", name=f"scope {i + 1}")
+            # Every renderer a chart paints costs the browser a style lookup per visual at every frame (BokehJS
+            # reads CSS variables): the chart's name is in the key above it, not a title; no minor ticks.
             fig.toolbar.logo = None
+            fig.axis.minor_tick_line_color = None
             self.charts.append(fig)
             self.lines.append({})
+            # The key is HTML above the chart, not a Bokeh Legend: BokehJS rebuilds a legend's DOM whenever its
+            # lines' data source changes, i.e. at every stream — a fifth of the browser's time at 20 frames/s.
+            self.legends.append(self._div("", width=1100))
             for name in traces:
                 self._line(i, name)
-            fig.legend.location = "top_left"
-            fig.legend.click_policy = "hide"
-            fig.legend.label_text_font_size = "11px"
-            fig.legend.background_fill_alpha = 0.7
+            self._show_legend(i)
             chooser = MultiChoice(title=f"signals on scope {i + 1}", value=list(traces), width=1100,
                                   options=[(s.name, f"{s.label} [{s.unit}]" if s.unit else s.label) for s in SIGNALS])
             chooser.on_change("value", partial(self._traces_changed, i))
@@ -293,15 +314,17 @@ class StudioView:
         self.pause = Toggle(label="⏸ pause", width=100)
         self.pause.on_change("active", lambda a, o, n: self.on_pause(n))
         self.window = Select(title="window [s]", options=list(_WINDOWS_S), value="10", width=90)
-        self.window.on_change("value", lambda a, o, n: setattr(self.x_range, "follow_interval", float(n)))
+        self.window.on_change("value", lambda a, o, n: self.on_window(float(n)))
+        self._window_s = float(self.window.value)
         self.csv = self._div(f'<a href="{_esc(self._csv_href())}" download="nxt-scope.csv" id="csv-export">'
                              '⬇ export CSV</a> <span class="note">(every signal, the last minute or so)</span>',
                              width=400)
         self.rate_div = self._div("", width=400, height=20)
         return [self._div('<div class="card"><h3>Scope</h3><div class="note">scroll to zoom, drag to pan, '
-                          'pause to look closer; click a legend entry to hide a line</div></div>', width=900),
+                          'pause to look back over the last two minutes; choose the signals in the box above '
+                          'each chart</div></div>', width=900),
                 row(self.pause, self.window, self.csv, self.rate_div),
-                *[x for pair in zip(self.choosers, self.charts) for x in pair]]
+                *[x for trio in zip(self.choosers, self.legends, self.charts) for x in trio]]
 
     def _csv_href(self) -> str:
         return "scope.csv"
@@ -404,6 +427,13 @@ class StudioView:
         self.paused = bool(paused)
         self.pause.label = "▶ resume" if paused else "⏸ pause"
         self.x_range.follow = None if paused else "end"
+        self._reload(None if paused else self._window_s)  # paused: all the poller holds; resumed: no gap
+
+    def on_window(self, seconds: float) -> None:
+        self._window_s = seconds
+        self.x_range.follow_interval = seconds
+        if not self.paused:
+            self._reload(seconds)
 
     def _line(self, chart: int, name: str):
         """The chart's line of signal ``name``, made the first time it is chosen (fewer models, a faster page)."""
@@ -412,15 +442,21 @@ class StudioView:
             if name not in self.scope_source.column_names:
                 self.scope_source.add([math.nan] * len(self.scope_source.data["t_s"]), name)
             color = Category10_10[len(lines) % 10]
-            lines[name] = self.charts[chart].line("t_s", name, source=self.scope_source, line_width=2, color=color,
-                                                  legend_label=signal_label(name))
+            lines[name] = self.charts[chart].line("t_s", name, source=self.scope_source, line_width=2, color=color)
         return lines[name]
+
+    def _show_legend(self, chart: int) -> None:
+        keys = "".join(f'<span><span class="swatch" style="background:{r.glyph.line_color}"></span>'
+                       f'{_esc(signal_label(name))}</span>' for name, r in self.lines[chart].items() if r.visible)
+        self._set(self.legends[chart], f'<div class="legend" id="scope-{chart + 1}-legend"><b>scope {chart + 1}</b>'
+                                       f'{keys}</div>')
 
     def _traces_changed(self, chart: int, attr: str, old: Any, new: list[str]) -> None:
         for name in new:
             self._line(chart, name)
         for name, r in self.lines[chart].items():
             r.visible = name in new
+        self._show_legend(chart)
 
     # -- the one-way state flow ---------------------------------------------------------------------------------
     def _set(self, div: Div, text: str) -> None:
@@ -429,6 +465,8 @@ class StudioView:
             div.text = text
 
     def update(self) -> None:
+        """One refresh: whatever changed since the last one goes to the browser, and nothing else (each model
+        change is one websocket message, which the browser applies and lays out)."""
         self._tick += 1
         p = self.poller
         seq, rows = p.scope.since(self._seq)
@@ -438,24 +476,44 @@ class StudioView:
         if p.brick is None:
             return
         snap = p.latest
-        if snap is not None and self._tick % READOUT_EVERY == 0:
+        if snap is not None and snap is not self._shown_snap and self._tick >= self._readout_due:
+            self._shown_snap, self._readout_due = snap, self._tick + READOUT_EVERY
             self._update_readouts(snap)
         if p.screen_version != self._screen_version:
             self._screen_version = p.screen_version
             self.screen_source.data = {"image": [np.flipud(p.screen).copy()]}
-        if self._tick % 5 == 0:
+        if self._tick % TELEGRAMS_EVERY == 0:
             self._update_status()
             self._update_telegrams()
+        if self._tick % RATE_EVERY == 1:
+            self._update_rate()
 
-    def _stream(self, rows: list[dict[str, float]]) -> None:
-        if self._t0 is None:
+    def _columns(self, rows: list[dict[str, float]]) -> dict[str, list[float]]:
+        """The rows as the source's columns (only the signals a chart has a line for), on the page's time axis."""
+        if self._t0 is None and rows:
             self._t0 = rows[0]["t_s"]
             self.poller.scope_t0 = self._t0
         data: dict[str, list[float]] = {"t_s": [r["t_s"] - self._t0 for r in rows]}
         for name in self.scope_source.column_names:
             if name != "t_s":
                 data[name] = [r.get(name, math.nan) for r in rows]
-        self.scope_source.stream(data, rollover=_ROLLOVER)
+        return data
+
+    def _stream(self, rows: list[dict[str, float]]) -> None:
+        self.scope_source.stream(self._columns(rows), rollover=self._rollover())
+
+    def _rollover(self) -> int:
+        """Rows to keep for the window: its length at the rate rows arrive, plus the margin."""
+        return max(100, int(self._window_s * (1 + _WINDOW_MARGIN) * self.poller.scope.rate_hz()))
+
+    def _reload(self, seconds: float | None) -> None:
+        """Replace the source by the poller's rows of the last ``seconds`` (None: all it holds)."""
+        seq, rows = self.poller.scope.since(0)
+        if seconds is not None and rows:
+            t_end = rows[-1]["t_s"] - seconds * (1 + _WINDOW_MARGIN)
+            rows = [r for r in rows if r["t_s"] >= t_end]
+        self._seq = seq
+        self.scope_source.data = self._columns(rows)
 
     def _update_readouts(self, snap) -> None:
         for m, div in zip(snap.motors, self.motor_divs):
@@ -492,10 +550,13 @@ class StudioView:
             self._set(self.pitch_div, readout("robot-pitch", "robot pitch", _fmt(snap.physics["pitch_deg"], 1), "°",
                                               big=True))
 
-    def _update_status(self) -> None:
+    def _update_rate(self) -> None:
         p = self.poller
         self._set(self.rate_div, f'<span class="note">polling {p.cycle_hz:.0f}×/s · {p.requests_per_s:.0f} '
                                  f'requests/s · {p.round_trip_ms:.1f} ms a round trip</span>')
+
+    def _update_status(self) -> None:
+        p = self.poller
         if p.notes:
             n = p.notes[-1]
             cls = "err" if n.level == "error" else "note"
@@ -503,7 +564,12 @@ class StudioView:
                                    '</div>')
 
     def _update_telegrams(self) -> None:
-        items = self.poller.telegrams.recent(14, include_polling=bool(self.show_polling.active))
+        log, polling = self.poller.telegrams, bool(self.show_polling.active)
+        shown = (log.count if polling else log.version, polling)
+        if shown == self._telegrams_shown:  # no new telegram: no decoding, no HTML, no message
+            return
+        self._telegrams_shown = shown
+        items = log.recent(14, include_polling=polling)
         t0 = self.poller.started_s
         lines = "".join(f'<tr><td>{t.t_s - t0:.2f}&nbsp;s</td><td class="{t.origin}">{t.origin}</td>'
                         f'<td>{"→" if t.direction == "tx" else "←"}</td><td>{_esc(t.text)}</td></tr>'

@@ -17,7 +17,7 @@ from emulator import physics as ph  # noqa: E402
 from hil.studio.controls import Controls, StudioError  # noqa: E402
 from hil.studio.poller import BrickPoller  # noqa: E402
 from hil.studio.signals import decode_screen  # noqa: E402
-from hil.studio.view import StudioView  # noqa: E402
+from hil.studio.view import READOUT_EVERY, StudioView  # noqa: E402
 from nxt_proto.constants import ModuleId  # noqa: E402
 from nxt_proto.iomap import DISPLAY_SCREEN_OFFSET  # noqa: E402
 
@@ -35,7 +35,7 @@ def step(poller, view, seconds: float = 0.0):
     if seconds:
         poller.brick.sleep(seconds)
     poller.poll_once()
-    for _ in range(4):
+    for _ in range(READOUT_EVERY):
         view.update()
 
 
@@ -181,9 +181,11 @@ def test_scope_streams_rows_and_exports_csv(rig):
     assert "B.rotation_deg" in view.scope_source.column_names and view.lines[0]["B.rotation_deg"].visible
     assert not view.lines[0]["A.speed_deg_per_s"].visible
     view.on_pause(True)
-    n = len(data["t_s"])
+    n = len(view.scope_source.data["t_s"])
     step(poller, view, 0.05)
     assert len(view.scope_source.data["t_s"]) == n  # paused: nothing streams
+    view.on_pause(False)  # resumed: the rows of the pause are there too, no gap
+    assert len(view.scope_source.data["t_s"]) == n + 2
     csv = poller.scope.to_csv().splitlines()
     assert csv[0].startswith("t_s,A.rotation_deg,A.speed_deg_per_s") and len(csv) == 1 + len(poller.scope.since(0)[1])
 
