@@ -90,6 +90,23 @@ def dark_pixels(page, x0: float, y0: float, x1: float, y1: float) -> int:
     return max(counts, default=0)
 
 
+def scope_peak(page, name: str, after_s: float) -> float:
+    """The largest |value| of signal ``name`` among the samples the page's scope holds after ``after_s`` (its time
+    axis) — every row the poller read is streamed to the page, so a transient the 5-per-second readouts may skip
+    between two refreshes is there."""
+    return page.evaluate("""([name, after]) => {
+        const s = window.Bokeh.documents[0].get_model_by_name('scope-data'), t = s.data.t_s, y = s.data[name];
+        let m = 0;
+        for (let i = 0; i < t.length; i++) if (t[i] > after && Math.abs(y[i]) > m) m = Math.abs(y[i]);
+        return m; }""", [name, after_s])
+
+
+def scope_end(page) -> float:
+    """The time of the newest sample on the page's scope."""
+    return page.evaluate("""() => { const t = window.Bokeh.documents[0].get_model_by_name('scope-data').data.t_s;
+        return t.length ? t[t.length - 1] : -1; }""")
+
+
 def wait_until(check, what: str, page):
     deadline = time.monotonic() + TIMEOUT_S
     while not check():
@@ -167,17 +184,13 @@ def test_push_button_pushes_the_balancing_robot(make_rig, page):
         wait_until(lambda: page.locator("#program").text_content() == "nxtway.rxe", "the balancer running", page)
         wait_value(page, "motor-B-rotation", lambda v: v != 0, "the balancer driving the wheels")
         wait_value(page, "robot-pitch", lambda v: abs(v) < 0.5, "the robot upright")
-        # the tilt is a transient of a few hundred ms, which a page refreshing 20×/s on a loaded machine can miss
-        # (seen once in CI: the readout stayed at -0.0): push again, at most four times, before failing
-        for attempt in range(4):
-            page.get_by_role("button", name="push forward ▶").click(timeout=TIMEOUT_S * 1000)
-            try:
-                wait_value(page, "robot-pitch", lambda v: abs(v) > 1.2, "the push tilting the robot",
-                           timeout_s=TIMEOUT_S / 4)
-                break
-            except AssertionError:
-                if attempt == 3:
-                    raise
+        before = scope_end(page)  # the scope's samples from here on: the robot upright, then pushed
+        page.get_by_role("button", name="push forward ▶").click(timeout=TIMEOUT_S * 1000)
+        # The tilt (≈ 2.9°, above 1.2° for ≈ 0.4 s) is on the scope, which holds every poll: the pitch readout
+        # refreshes 5 times a second, fewer on a loaded machine, and could show the robot before and after only
+        # (seen once in CI as a readout stuck at -0.0).
+        wait_until(lambda: scope_peak(page, "pitch_deg", before) > 1.2, "the push tilting the robot on the scope",
+                   page)
         wait_value(page, "robot-pitch", lambda v: abs(v) < 0.5, "the balancer catching it")
         assert not rig.vb.world.plant.fallen
         wait_until(lambda: "push" in (page.locator("#status").text_content() or ""), "the push noted", page)
