@@ -97,3 +97,24 @@ def test_getout_and_getin_read_every_property(brick):
     assert got == [0x80, 5, -20, -18, -7, 360, 0x20, -50, 2, 1, 96, 32, 33, -9, 12345]
     # i0 (Type) is overwritten by the arrsize that makes nbc -x list this file (it needs an array)
     assert [vm.ds.get(sym[f"i{k}"]) for k in range(1, 6)] == [0x80, 1023, 600, -3, 0]
+
+
+def setout(port: int, *pairs: int) -> list[int]:
+    """SETOUT (variable size): the size word, the port's dsid, then (property, value dsid) pairs."""
+    return [(0xE << 12) | 0x31, 2 * (3 + len(pairs)), port, *pairs]
+
+
+def test_setout_writes_the_writable_fields_and_an_index_past_a_port_reaches_the_next(brick):
+    # port (UBYTE 0 = A) and value (SBYTE 55); Power, ActualSpeed (the driver's: dropped), TurnRatio
+    dstoc = [(1, 0, 0), (2, 0, 1)]
+    own = setout(0, 2, 1, 3, 1, 7, 1)  # every property the port's own: resolved at decoding
+    past = setout(0, 15 + 2, 1)  # index 17 = port B's Power, as the firmware's IO_PTRS_OUT table runs on
+    install(brick, "so.rxe", build_rxe(dstoc, bytes([0, 55]), [(0, (), own + past + EXIT)]))
+    assert brick.program.start("so.rxe") == 0
+    vm = brick.program.vm
+    a, b = brick.output.port_record(0), brick.output.port_record(1)
+    before = a.actual_speed
+    vm.tick(brick.now_ms)
+    assert vm.state == "done", vm.fault
+    assert (a.speed, a.turn, a.actual_speed) == (55, 55, before)
+    assert b.speed == 55 and brick.output.port_record(2).speed == 0
