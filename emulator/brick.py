@@ -61,14 +61,6 @@ _QUERIES = frozenset((int(c.system), c.opcode) for c in (BY_NAME[name] for name 
 Tracer = Callable[[str, bytes, int], None]
 
 
-def _idle_then_tick(module) -> Callable[[int], int] | None:
-    """A steady check for a module without one: its idle passes, then an ordinary pass (None: no idle check)."""
-    idle_ms = getattr(module, "idle_ms", None)
-    if idle_ms is None:
-        return None
-    return lambda now_ms: idle_ms(now_ms) + 1
-
-
 def _construct(cls, available: dict[str, Any]):
     """Build a firmware module whose constructor takes any of ``available`` by name (world, rng, brick, …)."""
     kwargs = {}
@@ -151,9 +143,12 @@ class VirtualBrick:
         # the next passes only count (motors at a held PWM, a sensor read whose value only the last pass keeps);
         # such a stretch runs as held passes (module counters, the world's held steps) and one ordinary last pass.
         # A module without steady_ms holds only while idle (idle_ms, its skip).
-        self._steady_checks = [getattr(m, "steady_ms", None) or _idle_then_tick(m) for m in ticked]
+        # the output module first: pending updates (a new PWM) are what most often keeps a pass from holding
+        self._steady_checks = [m.steady_ms for m in ticked if hasattr(m, "steady_ms")]
+        self._steady_idle = [m.idle_ms for m in ticked if not hasattr(m, "steady_ms") and hasattr(m, "idle_ms")]
         self._holds = [getattr(m, "hold", None) or m.skip for m in ticked if hasattr(m, "hold") or hasattr(m, "skip")]
-        self._can_hold = all(self._steady_checks) and hasattr(self.world, "advance_held")
+        self._can_hold = (len(self._steady_checks) + len(self._steady_idle) == len(ticked)
+                          and hasattr(self.world, "advance_held"))
         # The idle horizon (run_for): brick ms before which every pass is known idle, or -1.  Kept only while the
         # brick is on the real-time clock, where telegrams and passes are all that change it (a served brick): each
         # request then catches the brick up by a pass, and the horizon makes that O(1) instead of asking every
@@ -302,9 +297,14 @@ class VirtualBrick:
                 if k < 2:
                     return 1
                 h = k
-        drawing = self.input.drawing_ports()
-        if drawing and (drawing > 1 or world.draws_per_step() != 0):
-            return 1
+        for check in self._steady_idle:  # idle passes, then the ordinary one
+            k = check(now) + 1
+            if k < h:
+                if k < 2:
+                    return 1
+                h = k
+        if world.draws_per_step() != 0 and self.input.drawing_ports():
+            return 1  # the plants' draws and a sensor's would come in another order
         return h
 
     def _hold(self, h: int) -> None:

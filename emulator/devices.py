@@ -205,15 +205,16 @@ class HiTechnicGyroDevice:
         self.stepped_by_world = stepped_by_world
         self._last_ms: int | None = None
         # a constant or a marked plant signal: reading it draws nothing, so unseen readings can be skipped
-        self._pure_source = not callable(rate_source) or bool(getattr(rate_source, "pure", False))
+        self._skippable = (not callable(rate_source) or bool(getattr(rate_source, "pure", False))) \
+            and hasattr(gyro, "skip_readings")
 
     @property
     def read_draws(self) -> int | None:
         """Random numbers one reading draws, or None when unseen readings cannot be skipped (a source that may
         draw or depend on being read; the fallback gyro model)."""
-        gyro = self.gyro
-        if not self._pure_source or not hasattr(gyro, "skip_readings"):
+        if not self._skippable:
             return None
+        gyro = self.gyro
         return gyro.draws_per_reading + (0 if self.stepped_by_world else gyro.draws_per_step)
 
     def skip_reads(self, n: int, now_ms: int) -> None:

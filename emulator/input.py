@@ -217,9 +217,10 @@ class Input:
         that reading alone — RAW, BOOLEAN, PCTFULLSCALE, CELSIUS or FAHRENHEIT with slope 0, so the last pass
         overwrites whatever the held ones would have left — and its device can skip unseen readings
         (``read_draws``/``skip_reads``, emulator/devices.py); a port still in its invalid time limits it to
-        the pass that makes the data valid; a pending type change, a counting, edge-detecting or angle mode, or a
-        device that cannot skip: 1 (tick)."""
+        the pass that makes the data valid; a pending type change, a counting, edge-detecting or angle mode, a
+        device that cannot skip, or two ports whose skipped readings draw random numbers: 1 (tick)."""
         ahead = IDLE_FOREVER_MS
+        drawing = 0
         for p in self._ports:
             t = p.type
             if t != p.old_type:
@@ -234,9 +235,14 @@ class Input:
                 return 1
             if t == _CUSTOM and self._custom_pins(p) != p.pins:
                 return 1
-            if p.adc is not _unconnected_adc and getattr(p.device, "read_draws", None) is None \
-                    and type(p.device) is not NoDevice:
-                return 1
+            draws = getattr(p.device, "read_draws", None)
+            if draws is None:
+                if p.adc is not _unconnected_adc and type(p.device) is not NoDevice:
+                    return 1
+            elif draws:
+                drawing += 1
+                if drawing > 1:
+                    return 1  # two ports' skipped readings would draw in another order than ticking's
         return ahead
 
     def drawing_ports(self) -> int:

@@ -258,6 +258,25 @@ class BridgeDrive:
         else:
             self._pending.append([self._delay, pwm, bool(brake)])
 
+    def holds(self, pwm_percent: int, brake: bool, dt_s: float) -> bool:
+        """True when ``drive(pwm_percent, brake)`` followed by a step's queue advance would leave the bridge as it
+        is (its fixed point under that command: the applied PWM and brake, and the drive-delay queue), worked out
+        on a copy with the same float operations."""
+        pwm = int(pwm_percent)
+        pwm = 100 if pwm > 100 else (-100 if pwm < -100 else pwm)
+        brake = bool(brake)
+        if self._delay <= 0.0:
+            return self._pwm == pwm and self._brake == brake and not self._pending
+        queue = [list(c) for c in self._pending]
+        queue.append([self._delay, pwm, brake])
+        applied = (self._pwm, self._brake)
+        while queue and queue[0][0] <= 1e-12:
+            _, p, b = queue.pop(0)
+            applied = (p, b)
+        for cmd in queue:
+            cmd[0] -= dt_s
+        return applied == (self._pwm, self._brake) and queue == self._pending
+
     def _advance_pending(self, dt_s: float) -> None:
         pending = self._pending
         while pending and pending[0][0] <= 1e-12:

@@ -258,6 +258,16 @@ class NxtwayPlant:
             right._advance_pending(dt_s)
         self._integrate(1, dt_s, vbat_mv, None, 0.0, True)
 
+    def step_alone(self, dt_s: float, battery, base_current_a: float, left_first: bool) -> None:
+        """:meth:`step` as ``World.step`` runs it for a world of this plant alone: the pack's terminal voltage in,
+        the motors' supply currents plus ``base_current_a`` drawn from it, in one call (same float operations)."""
+        left, right = self.left, self.right
+        if left._pending:
+            left._advance_pending(dt_s)
+        if right._pending:
+            right._advance_pending(dt_s)
+        self._integrate(1, dt_s, 0.0, battery, base_current_a, left_first)
+
     # What the firmware's steady passes need (World.advance_held): no step draws random numbers.
     draws_per_step = 0
 
@@ -272,7 +282,12 @@ class NxtwayPlant:
         applied PWM is constant and the loop integrates without them."""
         k = 0
         motors = [m for m, _, _ in drives]
-        while k < n:
+        settled = True
+        for m, pwm, brake in drives:
+            if not m.holds(pwm, brake, dt_s):
+                settled = False
+                break
+        while k < n and not settled:
             before = [(m._pwm, m._brake, [tuple(c) for c in m._pending]) for m in motors]
             for m, pwm, brake in drives:
                 m.drive(pwm, brake)
@@ -284,8 +299,8 @@ class NxtwayPlant:
             current += second._supply
             battery.step(dt_s, current)
             k += 1
-            if before == [(m._pwm, m._brake, [tuple(c) for c in m._pending]) for m in motors]:
-                break  # every bridge is at its fixed point: drive + step no longer change it
+            # every bridge at its fixed point: drive + step no longer change it
+            settled = before == [(m._pwm, m._brake, [tuple(c) for c in m._pending]) for m in motors]
         if k < n:
             self._integrate(n - k, dt_s, 0.0, battery, base_current_a, left_first)
 

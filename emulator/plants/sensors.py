@@ -82,6 +82,16 @@ class HiTechnicGyro:
         if n <= 0:
             return
         walk = self.drift_walk_counts_per_sqrt_s
+        if walk <= 0.0 and dt_s is not None:  # the common case: the clock advances, the noise is drawn
+            t = self.t_s
+            if first_dt_s is not None:
+                t += first_dt_s
+            for _ in range(n - 1):
+                t += dt_s
+            self.t_s = t
+            if self.noise_std_counts > 0.0:
+                self.rng.standard_normal(n)
+            return
         noise = self.noise_std_counts > 0.0
         steps = [first_dt_s] + [dt_s] * (n - 1)
         per = (1 if noise else 0)

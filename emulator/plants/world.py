@@ -87,7 +87,7 @@ class World:
         # advance_held's one-loop path: a world of one plant that can run held steps itself (the NXTway-GS robot)
         self._held_plant = None
         self._held_left_first = True
-        if len(self.plants) == 1 and hasattr(self.plants[0], "run_held"):
+        if len(self.plants) == 1 and hasattr(self.plants[0], "run_held") and hasattr(self.plants[0], "step_alone"):
             plant = self.plants[0]
             mine = [getattr(plant, "left", None), getattr(plant, "right", None)]
             if sorted(map(id, self._motor_list)) == sorted(map(id, mine)):
@@ -134,6 +134,12 @@ class World:
         events = self._events
         while events and events[0][0] <= t + 1e-9:
             heapq.heappop(events)[2]()
+        plant = self._held_plant
+        if plant is not None and not self._schedules and len(self.plants) == 1:
+            # one plant that steps with the battery itself (the NXTway-GS robot): the same float operations
+            plant.step_alone(dt_s, self.battery, self.quiescent_current_a, self._held_left_first)
+            self.t_s = t + dt_s
+            return
         for motor, sched in self._schedules:
             sched.apply(motor, t)
         vbat = self.battery.voltage_mv
@@ -208,7 +214,7 @@ class World:
         if n <= 0:
             return
         plant = self._held_plant
-        if plant is not None and not self._schedules:
+        if plant is not None and not self._schedules and len(self.plants) == 1:
             plant.run_held(n, dt_s, drives, self.battery, self.quiescent_current_a, self._held_left_first)
             t = self.t_s
             for _ in range(n):

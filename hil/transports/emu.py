@@ -110,6 +110,7 @@ class EmuTransport(Transport):
         if brick is None:
             brick = _make_brick(config or params["config"], int(seed if seed is not None else params["seed"]))
         self.brick = brick
+        self._turnaround = getattr(brick, "turnaround_s", None)
         # the latency model: the argument, else the URL's link=, else the brick configuration's link, else none
         configured = getattr(getattr(brick, "config", None), "link", None)
         self.model = get_link_model(link or params["link"] or configured or "none")
@@ -132,8 +133,11 @@ class EmuTransport(Transport):
             self.clock.advance_ms(ms)
 
     def _exchange(self, telegram: bytes, timeout_s: float) -> bytes:
+        # (the hot path of every emulated control loop: a wait of 0 ms — link none — is not made at all)
         start = self.clock.monotonic()
-        self._wait_ms(self.model.to_brick_ms(len(telegram)))
+        ms = self.model.to_brick_ms(len(telegram))
+        if ms > 0.0:
+            self._wait_ms(ms)
         reply = self.brick.handle(telegram, self.link)
         if reply is None:
             # a real brick that never answers: the host waits out its timeout
@@ -141,17 +145,23 @@ class EmuTransport(Transport):
             self.timeouts += 1
             raise LinkTimeout(telegram, self.url, timeout_s, self.clock.monotonic() - start)
         reply = bytes(reply)
-        turnaround = getattr(self.brick, "turnaround_s", None)  # the firmware answers in its next 1 ms pass
+        turnaround = self._turnaround  # the firmware answers in its next 1 ms pass
         if turnaround is not None:
-            self._wait_ms(turnaround() * 1000.0)
+            ms = turnaround() * 1000.0
+            if ms > 0.0:
+                self._wait_ms(ms)
         if len(reply) < 3 or reply[0] != 0x02 or reply[1] != telegram[1]:
             raise LinkError(f"{self.url}: the brick answered opcode 0x{telegram[1]:02X} with {reply.hex()!r}",
                             self.url)
-        self._wait_ms(self.model.to_host_ms(len(reply)))
+        ms = self.model.to_host_ms(len(reply))
+        if ms > 0.0:
+            self._wait_ms(ms)
         return reply
 
     def _write(self, telegram: bytes) -> None:
-        self._wait_ms(self.model.to_brick_ms(len(telegram)))
+        ms = self.model.to_brick_ms(len(telegram))
+        if ms > 0.0:
+            self._wait_ms(ms)
         self.brick.handle(telegram, self.link)
 
     def _close(self) -> None:

@@ -279,8 +279,20 @@ def _plant_state(plant: NxtwayPlant) -> tuple:
             _fields(plant.left), _fields(plant.right))
 
 
+def _reference_step(world: World, dt_s: float) -> None:
+    """World.step's general path (plants stepped with the pack's voltage, then the battery drained)."""
+    vbat = world.battery.voltage_mv
+    for plant in world.plants:
+        plant.step(dt_s, vbat)
+    current = world.quiescent_current_a
+    for m in world._motor_list:
+        current += m.supply_current_a
+    world.battery.step(dt_s, current)
+    world.t_s += dt_s
+
+
 @pytest.mark.parametrize("left_first", [True, False])
-def test_run_held_is_drive_then_world_step_bit_for_bit(left_first):
+def test_run_held_and_world_step_are_drive_then_step_bit_for_bit(left_first):
     rng = np.random.default_rng(11)
 
     def world() -> tuple[World, NxtwayPlant]:
@@ -290,28 +302,31 @@ def test_run_held_is_drive_then_world_step_bit_for_bit(left_first):
             w._motor_list.reverse()
             w._held_left_first = False
         return w, plant
-    (wa, pa), (wb, pb) = world(), world()
+    (wr, pr), (wa, pa), (wb, pb) = world(), world(), world()
     for _ in range(60):
-        drives_a = [(pa.left, int(rng.integers(-110, 110)), bool(rng.integers(2))), (pa.right, 30, False)]
-        drives_b = [(pb.left if m is pa.left else pb.right, pwm, brake) for m, pwm, brake in drives_a]
+        pwm, brake = int(rng.integers(-110, 110)), bool(rng.integers(2))
         n = int(rng.integers(1, 40))
         for _ in range(n):
-            for m, pwm, brake in drives_a:
-                m.drive(pwm, brake)
-            wa.step(0.001)
-        wb.advance_held(n, 0.001, drives_b)
-        assert _plant_state(pa) == _plant_state(pb)
-        assert (wa.t_s, wa.battery.open_circuit_mv, wa.battery.current_a) == \
-            (wb.t_s, wb.battery.open_circuit_mv, wb.battery.current_a)
-        if pa.fallen:
-            pa.reset(2.0)
-            pb.reset(2.0)
+            for w, p in ((wr, pr), (wa, pa)):
+                p.left.drive(pwm, brake)
+                p.right.drive(30, False)
+            _reference_step(wr, 0.001)
+            wa.step(0.001)  # the one-plant path
+        wb.advance_held(n, 0.001, [(pb.left, pwm, brake), (pb.right, 30, False)])
+        for w, p in ((wa, pa), (wb, pb)):
+            assert _plant_state(p) == _plant_state(pr)
+            assert (w.t_s, w.battery.open_circuit_mv, w.battery.current_a) == \
+                (wr.t_s, wr.battery.open_circuit_mv, wr.battery.current_a)
+        if pr.fallen:
+            for p in (pr, pa, pb):
+                p.reset(2.0)
 
 
-def test_gyro_skip_readings_is_step_then_read_bit_for_bit():
-    a = HiTechnicGyro(noise_std_counts=0.8, drift_counts_per_s=0.1, drift_walk_counts_per_sqrt_s=0.3,
+@pytest.mark.parametrize("walk", [0.3, 0.0])
+def test_gyro_skip_readings_is_step_then_read_bit_for_bit(walk):
+    a = HiTechnicGyro(noise_std_counts=0.8, drift_counts_per_s=0.1, drift_walk_counts_per_sqrt_s=walk,
                       rng=np.random.default_rng(4), rate_source=lambda: 12.5)
-    b = HiTechnicGyro(noise_std_counts=0.8, drift_counts_per_s=0.1, drift_walk_counts_per_sqrt_s=0.3,
+    b = HiTechnicGyro(noise_std_counts=0.8, drift_counts_per_s=0.1, drift_walk_counts_per_sqrt_s=walk,
                       rng=np.random.default_rng(4), rate_source=lambda: 12.5)
     for n, first in ((5, 0.003), (1, None), (17, 0.001), (1, 0.002)):
         for k in range(n):

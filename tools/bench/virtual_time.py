@@ -11,13 +11,22 @@ decoded, against the bare plant step (the limit) measured in the same run.
 - ``lab hil``: ``hil.labs.nxtway.run("emu://", mode="hil", link=…)`` — the LQR controller on the PC every 10 ms,
   per period GetInputValues + ReadIOMap (+ GetBatteryLevel once a second) with replies and two no-reply
   SetOutputStates, each telegram encoded by nxt_proto, handled by the brick and decoded; the link's latency is
-  spent in virtual time.
+  spent in virtual time.  Over ``link=usb`` the lab runs with ``delay_band_ms=0``: its default ±2 ms delay band
+  makes the design cost ~5 CPU s on this host, the same in the short and the long run but noisy enough to swamp
+  their difference; the loop itself is the same (the band only changes the gains).
+
+The target of issue 13.3 is the lab over ``link=none`` (the firmware's passes and the telegrams, no latency model);
+the verdict line also gives the ratio over ``link=usb``, whose latency model splits each period into many short
+waits
+(so fewer of its passes are steady).  Each lab rate is the best of two (short, long) pairs.
 
 Every rate is simulated s per CPU second of this process (``time.process_time``: all runs here are single-threaded
 on the virtual clock, and on the shared host wall time mostly measures waiting for a core).
-Prints simulated s / CPU s per path and the ratio to the naive RK4 loop of the same run (target for the lab:
-≥ 0.5×; the older absolute target ≥ 20× is printed too).
-Run: ``python tools/bench/virtual_time.py [--seconds S]``.
+Prints simulated s / CPU s per path and the ratio to the naive RK4 loop (target for the lab: ≥ 0.5×).  The naive
+loop and both labs run in ``--rounds`` interleaved rounds and each path's best round counts (as timeit's best of:
+the least disturbed run — on the shared 2-core host a run's CPU time swings by 3× with what the other processes
+do); the median of the rounds' own ratios is printed beside it.  The older absolute target ≥ 20× is printed too.
+Run: ``python tools/bench/virtual_time.py [--seconds S] [--rounds N]``.
 """
 
 from __future__ import annotations
@@ -109,53 +118,79 @@ def brick_rate(seconds: float) -> float:
 
 
 def _lab(seconds: float, link: str) -> tuple[float, float, dict]:
+    options = {"delay_band_ms": 0.0} if link == "usb" else {}  # see the module doc
     with tempfile.TemporaryDirectory() as out:
         t0 = time.process_time()
-        summary = nxtway.run("emu://", out, mode="hil", link=link, duration_s=seconds, plots=False)
+        summary = nxtway.run("emu://", out, mode="hil", link=link, duration_s=seconds, plots=False, **options)
         wall = time.process_time() - t0
     return summary["sim_seconds"], wall, summary
 
 
-def lab_rate(seconds: float, link: str) -> tuple[float, float, dict]:
+def lab_rate(seconds: float, link: str, repeat: int = 2) -> tuple[float, float, dict]:
     """(marginal rate, whole-run rate, summary): the marginal rate divides the extra simulated time of a long run
-    over a short one by the extra CPU time, so the fixed cost (LQR design, calibration, CSV) drops out."""
+    over a short one by the extra CPU time, so the fixed cost (LQR design, calibration, CSV) drops out; the best of
+    ``repeat`` pairs."""
     _lab(1.0, link)  # warm-up: the first run imports scipy & co. and would count that as the short run's cost
-    sim1, wall1, _ = _lab(1.0, link)
-    sim2, wall2, summary = _lab(seconds, link)
-    return (sim2 - sim1) / max(1e-9, wall2 - wall1), sim2 / wall2, summary
+    best = None
+    for _ in range(repeat):
+        sim1, wall1, _ = _lab(1.0, link)
+        sim2, wall2, summary = _lab(seconds, link)
+        rate = (sim2 - sim1) / max(1e-9, wall2 - wall1)
+        if best is None or rate > best[0]:
+            best = (rate, sim2 / wall2, summary)
+    return best
 
 
 def main(argv=None) -> int:
+    import contextlib
+    import io
+    import statistics
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                                  allow_abbrev=False)
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per path (default 20)")
+    ap.add_argument("--rounds", type=int, default=5,
+                    help="rounds of naive loop + both labs, interleaved so that every path meets the same spells of "
+                         "a shared host (default 5)")
     args = ap.parse_args(argv)
     print(machine())
-    # best of 3: the least disturbed run, as timeit
-    rows = [("naive RK4 of the robot (baseline, 1 ms)", max(naive_rk4_rate(args.seconds / 2) for _ in range(3)),
-             None),
-            ("plant step (World.step, 1 ms)", max(plant_rate(args.seconds / 2) for _ in range(3)), None),
+    # the naive loop, the plant and the brick: best of 3 (the least disturbed run, as timeit)
+    naive = [max(naive_rk4_rate(args.seconds / 2) for _ in range(3))]
+    rows = [("plant step (World.step, 1 ms)", max(plant_rate(args.seconds / 2) for _ in range(3)), None),
             ("brick tick (firmware + plant)", max(brick_rate(args.seconds / 2) for _ in range(3)), None)]
-    import contextlib
-    import io
-
     # (over link=bluetooth the robot falls — 2 round trips of ~60 ms do not fit a 10 ms period — and the run ends
     # at the fall, so its rate says nothing; the lab's sweep reports that limit)
-    for link in ("none", "usb"):
-        with contextlib.redirect_stdout(io.StringIO()):
-            rate, whole, summary = lab_rate(args.seconds, link)
-        note = (f"whole run incl. design+calibration {whole:.1f}x; {summary['round_trips_per_period']:.2f} round "
-                f"trips + 2 no-reply per {summary['period_ms']:g} ms period, balanced={summary['balanced']}")
-        rows.append((f"lab nxtway hil over emu://?link={link}", rate, note))
-    baseline = rows[0][1]
-    print(f"{'path':<42}{'sim s / CPU s':>16}{'vs naive':>10}")
+    labs: dict[str, list[float]] = {"none": [], "usb": []}
+    ratios: dict[str, list[float]] = {"none": [], "usb": []}
+    notes: dict[str, str] = {}
+    for _ in range(max(1, args.rounds)):
+        naive.append(naive_rk4_rate(args.seconds))
+        for link in labs:
+            with contextlib.redirect_stdout(io.StringIO()):
+                rate, whole, summary = lab_rate(args.seconds, link, repeat=1)
+            labs[link].append(rate)
+            ratios[link].append(rate / naive[-1])
+            notes[link] = (f"whole run incl. design+calibration {whole:.1f}x; {summary['round_trips_per_period']:.2f} "
+                           f"round trips + 2 no-reply per {summary['period_ms']:g} ms period, "
+                           f"balanced={summary['balanced']}")
+    baseline = max(naive)
+    rounds = ", ".join(f"{r:.1f}" for r in naive)
+    rows.insert(0, ("naive RK4 of the robot (baseline, 1 ms)", baseline, f"rounds {rounds}"))
+    for link in labs:
+        per_round = ", ".join(f"{r:.2f}" for r in ratios[link])
+        rows.append((f"lab nxtway hil over emu://?link={link}", max(labs[link]),
+                     f"{notes[link]}; per round vs that round's naive loop: {per_round}"))
+    print(f"{'path (best of the runs)':<42}{'sim s / CPU s':>16}{'vs naive':>10}")
     for name, rate, note in rows:
         print(f"{name:<42}{rate:>16.1f}{rate / baseline:>10.3f}" + (f"   {note}" if note else ""))
-    worst = min(rate for name, rate, _ in rows if name.startswith("lab"))
-    ok = worst >= 0.5 * baseline
-    print(f"slowest lab {worst:.1f}x real time = {worst / baseline:.2f}x the naive RK4 loop (target ≥ 0.50x: "
-          f"{'PASS' if ok else 'FAIL'}; moonshot ≥ 100x real time: {'met' if worst >= 100 else 'not met'}; "
-          f"the older target ≥ 20x: {'met' if worst >= 20 else 'not met'})")
+    best = max(labs["none"])
+    target = best / baseline
+    ok = target >= 0.5
+    print(f"lab over link=none: best {best:.1f}x real time = {target:.2f}x the best naive RK4 loop (target ≥ 0.50x: "
+          f"{'PASS' if ok else 'FAIL'}; median of the rounds' ratios {statistics.median(ratios['none']):.2f}x; "
+          f"moonshot ≥ 100x real time: {'met' if best >= 100 else 'not met'}); over link=usb: "
+          f"{max(labs['usb']) / baseline:.2f}x (median {statistics.median(ratios['usb']):.2f}x); the older target "
+          f"≥ 20x on every link: {'met' if min(max(v) for v in labs.values()) >= 20 else 'not met'}")
     return 0 if ok else 1
 
 
