@@ -240,3 +240,34 @@ def test_on_a_real_brick_the_page_has_no_physics_and_logs_its_own_telegrams(rig)
     with pytest.raises(StudioError, match="only the emulator"):
         view.controls.push(10)
     poller.stop()
+
+
+def test_an_update_with_nothing_new_sends_nothing(rig):
+    poller, view = make_view(rig)
+    rig.other.set_output_state("A", 50)
+    step(poller, view, 0.2)
+    events: list = []
+    view.doc.on_change(lambda event: events.append(event))
+    for _ in range(3 * READOUT_EVERY):  # no poll in between: every readout, chart and list is as the page has it
+        view.update()
+    assert events == []
+    poller.poll_once()
+    view.update()
+    streamed = [e for e in events if type(e).__name__ == "ColumnsStreamedEvent"]
+    assert len(streamed) == 1 and len(streamed[0].data["t_s"]) == 1  # the new row only, for both charts
+
+
+def test_the_page_keeps_the_window_and_a_pause_loads_everything(rig):
+    poller, view = make_view(rig)
+    for _ in range(300):  # 300 polls 50 ms apart: 15 s of rows, more than the 10 s window
+        poller.brick.sleep(0.05)
+        poller.poll_once()
+        view.update()
+    kept = view.scope_source.data["t_s"]
+    assert 10.0 <= kept[-1] - kept[0] <= 10.0 * 1.3 and len(poller.scope.since(0)[1]) == 301
+    view.on_pause(True)  # to scroll back through: everything the poller holds
+    assert len(view.scope_source.data["t_s"]) == 301
+    view.on_pause(False)
+    view.on_window(5.0)
+    kept = view.scope_source.data["t_s"]
+    assert 5.0 <= kept[-1] - kept[0] <= 5.0 * 1.3 and view.x_range.follow_interval == 5.0
