@@ -317,7 +317,7 @@ class StudioView:
         self.window.on_change("value", lambda a, o, n: self.on_window(float(n)))
         self._window_s = float(self.window.value)
         self.csv = self._div(f'<a href="{_esc(self._csv_href())}" download="nxt-scope.csv" id="csv-export">'
-                             '⬇ export CSV</a> <span class="note">(every signal, the last minute or so)</span>',
+                             '⬇ export CSV</a> <span class="note">(every signal, the last two minutes)</span>',
                              width=400)
         self.rate_div = self._div("", width=400, height=20)
         return [self._div('<div class="card"><h3>Scope</h3><div class="note">scroll to zoom, drag to pan, '
