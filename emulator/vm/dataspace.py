@@ -71,8 +71,17 @@ _F32 = struct.Struct("<f")
 _F32_MAX = 3.4028234663852886e38
 
 
-def f32(x: float) -> float:
-    """Round to IEEE single precision (the firmware's float); beyond its range → ±inf."""
+def f32(x: float, _pack=_F32.pack, _unpack=_F32.unpack, _max=_F32_MAX) -> float:
+    """Round to IEEE single precision (the firmware's float); beyond its range → ±inf.  (On every float
+    instruction: the in-range case first, with its helpers bound as defaults; an int compares exactly, and packs
+    as float(x) would.)"""
+    if -_max <= x <= _max:
+        return _unpack(_pack(x))[0]
+    return _f32_edge(x)
+
+
+def _f32_edge(x: float) -> float:
+    """f32 of NaN, ±inf, a value beyond the single range, or an int beyond a double's."""
     x = float(x)
     if x != x or -_F32_MAX <= x <= _F32_MAX:
         try:

@@ -40,8 +40,10 @@ log = logging.getLogger("emulator.vm")
 #: instructions a clump runs before the queue rotates (c_cmd.h INSTR_MAX_COUNT, the clump's Priority)
 QUANTUM = getattr(timing, "CLUMP_QUANTUM", 20)
 #: runs of a straight line of instructions before it is compiled into one function (Vm._block): compiling one
-#: costs ~0.3 ms, a run of the compiled line saves ~1 µs (tools/bench/vm.py, docs/benchmarks.md)
-BLOCK_HOT = 200
+#: costs ~0.3 ms and a run of the compiled line saves ~1.5 µs, so it pays after ~200 runs; a program's lines run
+#: either a few times (set-up, once-only paths) or hundreds of times (loop bodies), so half that loses little on
+#: the first and starts the gain sooner on the second (docs/benchmarks.md)
+BLOCK_HOT = 100
 IDLE_FOREVER_MS = 1 << 62
 _TIMES_UP = -100  # the slice is used: the pass ends
 _ENDED = ("done", "stopped", "error")
