@@ -286,10 +286,7 @@ class VirtualBrick:
         draws must keep the order ticking gives them: only one port's device may draw, and then no plant."""
         if self.samba:
             return 1
-        world = self.world
-        h = world.steady_steps(limit)
-        if h < 2:
-            return 1
+        h = limit
         now = self._now_ms
         for check in self._steady_checks:
             k = check(now)
@@ -303,6 +300,10 @@ class VirtualBrick:
                 if k < 2:
                     return 1
                 h = k
+        world = self.world
+        h = world.steady_steps(h)  # the step of a timed event is the ordinary one
+        if h < 2:
+            return 1
         if world.draws_per_step() != 0 and self.input.drawing_ports():
             return 1  # the plants' draws and a sensor's would come in another order
         return h

@@ -115,6 +115,7 @@ class EmuTransport(Transport):
         configured = getattr(getattr(brick, "config", None), "link", None)
         self.model = get_link_model(link or params["link"] or configured or "none")
         self.link = "emu" if self.model.name == "none" else self.model.name
+        self._delays = self.model.name != "none"  # the none model's delays are 0 for every length
         self.max_read, self.max_write = BLUETOOTH_LIMITS if self.link == "bluetooth" else USB_LIMITS
         self.realtime = clock_name == "realtime"
         self._started_realtime = False
@@ -133,11 +134,13 @@ class EmuTransport(Transport):
             self.clock.advance_ms(ms)
 
     def _exchange(self, telegram: bytes, timeout_s: float) -> bytes:
-        # (the hot path of every emulated control loop: a wait of 0 ms — link none — is not made at all)
+        # (the hot path of every emulated control loop: with link none no delay is asked for and none is waited)
         start = self.clock.monotonic()
-        ms = self.model.to_brick_ms(len(telegram))
-        if ms > 0.0:
-            self._wait_ms(ms)
+        delays = self._delays
+        if delays:
+            ms = self.model.to_brick_ms(len(telegram))
+            if ms > 0.0:
+                self._wait_ms(ms)
         reply = self.brick.handle(telegram, self.link)
         if reply is None:
             # a real brick that never answers: the host waits out its timeout
@@ -153,15 +156,17 @@ class EmuTransport(Transport):
         if len(reply) < 3 or reply[0] != 0x02 or reply[1] != telegram[1]:
             raise LinkError(f"{self.url}: the brick answered opcode 0x{telegram[1]:02X} with {reply.hex()!r}",
                             self.url)
-        ms = self.model.to_host_ms(len(reply))
-        if ms > 0.0:
-            self._wait_ms(ms)
+        if delays:
+            ms = self.model.to_host_ms(len(reply))
+            if ms > 0.0:
+                self._wait_ms(ms)
         return reply
 
     def _write(self, telegram: bytes) -> None:
-        ms = self.model.to_brick_ms(len(telegram))
-        if ms > 0.0:
-            self._wait_ms(ms)
+        if self._delays:
+            ms = self.model.to_brick_ms(len(telegram))
+            if ms > 0.0:
+                self._wait_ms(ms)
         self.brick.handle(telegram, self.link)
 
     def _close(self) -> None:

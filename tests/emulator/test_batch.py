@@ -307,7 +307,7 @@ def test_run_held_and_world_step_are_drive_then_step_bit_for_bit(left_first):
         pwm, brake = int(rng.integers(-110, 110)), bool(rng.integers(2))
         n = int(rng.integers(1, 40))
         for _ in range(n):
-            for w, p in ((wr, pr), (wa, pa)):
+            for p in (pr, pa):
                 p.left.drive(pwm, brake)
                 p.right.drive(30, False)
             _reference_step(wr, 0.001)

@@ -31,17 +31,23 @@ Run: ``python tools/bench/virtual_time.py [--seconds S] [--rounds N]``.
 
 from __future__ import annotations
 
-import argparse
-import math
 import os
-import platform
-import tempfile
-import time
 
-from emulator import VirtualBrick
-from emulator.config import build_world
-from hil.labs import nxtway
-from nxt_proto import codec
+# The lab's LQR design calls OpenBLAS, whose worker threads then spin for a while on the other core: CPU time of
+# this process that no emulator code spends (it doubled the first simulated second after each design).  One BLAS
+# thread keeps the CPU-time rates the emulator's own; set before numpy is imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+from emulator import VirtualBrick  # noqa: E402
+from emulator.config import build_world  # noqa: E402
+from hil.labs import nxtway  # noqa: E402
+from nxt_proto import codec  # noqa: E402
 
 
 def machine() -> str:
