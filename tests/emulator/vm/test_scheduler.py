@@ -4,10 +4,12 @@ model (fixtures interleave.nbc and tasks.nbc, and hand-made code)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from fixtures.harness import EXIT, Run, build_rxe, long_op, rxe
 
 from emulator.vm import Vm, load_rxe, timing
-from emulator.vm.decode import MAX_BLOCK
+from emulator.vm.decode import LINEAR, MAX_BLOCK, block_span, build_block, template_of
 from emulator.vm.interp import IDLE_FOREVER_MS, QUANTUM
 
 
@@ -153,3 +155,27 @@ def test_the_fast_turn_schedules_exactly_as_the_general_loop():
             runs.append((trace, [vm.ds.get_value(n.dsid) for n in vm.ds.nodes if not n.template
                                  and n.code not in (8, 9)]))
         assert runs[0] == runs[1]
+
+
+def test_every_line_of_the_lab_programs_compiles():
+    """A line is compiled only once it is hot, so a shape the block compiler cannot inline would show only in a long
+    run: compile the line at every leader (the start, a branch's target, after a branch or control instruction) of
+    the three lab programs, which between them use every kind of scalar template."""
+    labs = Path(__file__).parents[3] / "hil" / "labs" / "nxc"
+    compiled = 0
+    for path in sorted(labs.glob("*.rxe")):
+        vm = Vm(load_rxe(path.read_bytes()))
+        for c in vm.clumps:
+            leaders = {0}
+            for i, kind in enumerate(c.kinds):
+                if kind != LINEAR:
+                    leaders.add(i + 1)
+                    tpl = template_of(c.ops[i])
+                    if tpl is not None and "tgt" in tpl[1]:
+                        leaders.add(tpl[1]["tgt"])
+            for pc in sorted(k for k in leaders if k < len(c.ops)):
+                span = block_span(c.ops, c.kinds, pc)
+                if len(span) >= 2:
+                    assert callable(build_block(c.ops, c.kinds, span)), (path.name, c.id, pc)
+                    compiled += 1
+    assert compiled > 200, compiled
