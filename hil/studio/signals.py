@@ -159,9 +159,17 @@ def decode_screen(raw: bytes) -> np.ndarray:
     return bits.reshape(DISPLAY_HEIGHT, DISPLAY_WIDTH)
 
 
+#: Faster than any NXT motor turns (≈ 1000 °/s unloaded at 9 V): a count that moves faster, and by more than
+#: RESET_MIN_DEG (a real-time emulator catching up after a stall of the host jumps by tens of degrees), was reset.
+MAX_PLAUSIBLE_DEG_PER_S = 3000.0
+RESET_MIN_DEG = 90
+
+
 class SpeedEstimator:
     """Rotation speed from successive rotation counts: the slope over the samples of the last ``window_s`` (at
-    least two), so a jittery poll period averages out."""
+    least two), so a jittery poll period averages out.  A jump no motor could make — the firmware zeroes the
+    counts when a program starts, or a client resets them — starts the estimate afresh instead of reporting
+    thousands of degrees a second."""
 
     def __init__(self, window_s: float = 0.2) -> None:
         self.window_s = window_s
@@ -169,6 +177,8 @@ class SpeedEstimator:
 
     def update(self, t_s: float, count_deg: int) -> float:
         s = self._samples
+        if s and abs(count_deg - s[-1][1]) > max(RESET_MIN_DEG, MAX_PLAUSIBLE_DEG_PER_S * (t_s - s[-1][0])):
+            s.clear()
         s.append((t_s, count_deg))
         while len(s) > 2 and t_s - s[1][0] >= self.window_s:
             s.popleft()

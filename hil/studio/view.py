@@ -96,6 +96,7 @@ CSS = """
 .title { font-size: 20px; font-weight: 700; color: #1f3a5f; }
 table.tg { border-collapse: collapse; font-size: 12px; font-family: ui-monospace, monospace; width: 100%; }
 table.tg td { padding: 1px 6px; border-bottom: 1px solid #eee; vertical-align: top; }
+table.tg td:last-child { overflow-wrap: anywhere; }
 .legend { display: flex; flex-wrap: wrap; gap: 4px 16px; font-size: 12px; color: #24292f; }
 .legend .swatch { display: inline-block; width: 22px; height: 3px; margin: 0 6px 3px 0; vertical-align: middle; }
 td.client { color: #8250df; } td.studio { color: #0969da; } td.poll { color: #8c959f; }

@@ -1,7 +1,9 @@
 """The studio in a real browser: Debian's headless Chromium driven by Playwright (skipped when either is missing).
 
 Each test waits on a condition with a bounded timeout (no fixed sleeps); the page and the emulator run on 127.0.0.1.
-``NXT_STUDIO_SCREENSHOTS=DIR`` saves the screenshots docs/studio.md shows into DIR.
+Loading the page is most of a test's time (Bokeh's scripts and the document, ≈ 5 s on a loaded machine), so the tests
+on the retail kit share one studio and one open page, which :func:`fresh` returns to a brick at rest before each;
+the others open their own.  ``NXT_STUDIO_SCREENSHOTS=DIR`` saves the screenshots docs/studio.md shows into DIR.
 """
 
 from __future__ import annotations
@@ -11,14 +13,21 @@ import shutil
 import time
 import urllib.error
 import urllib.request
+from types import SimpleNamespace
 
 import pytest
 
 pytest.importorskip("bokeh", reason="the studio needs bokeh: pip install -e '.[studio]'")
 sync_api = pytest.importorskip("playwright.sync_api", reason="the browser tests need playwright (pip)")
 
-from emulator import BrickConfig  # noqa: E402
+from emulator import BrickConfig, VirtualBrick  # noqa: E402
+from emulator import physics as ph  # noqa: E402
+from hil.brick import Brick  # noqa: E402
 from hil.studio.app import Studio  # noqa: E402
+from hil.transports import open_transport  # noqa: E402
+from nxt_proto import status  # noqa: E402
+from nxt_proto.constants import ModuleId  # noqa: E402
+from nxt_proto.iomap import DISPLAY_SCREEN_BYTES, DISPLAY_SCREEN_OFFSET  # noqa: E402
 
 CHROMIUM = os.environ.get("NXT_STUDIO_CHROMIUM", "/usr/bin/chromium")
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -38,19 +47,57 @@ def browser():
         b.close()
 
 
-@pytest.fixture
-def page(browser):
+@pytest.fixture(scope="module")
+def context(browser):
+    """One browser context for the module: its HTTP cache keeps Bokeh's scripts between pages."""
     ctx = browser.new_context(viewport={"width": 1480, "height": 1250})
-    yield ctx.new_page()
+    yield ctx
     ctx.close()
 
 
 @pytest.fixture
-def studio(make_rig):
-    rig = make_rig(BrickConfig(programs={"echo.rxe": "echo"}), clock="realtime")
-    with Studio(brick=rig.studio_brick) as s:
-        s.rig = rig
-        yield s
+def page(context):
+    pg = context.new_page()
+    yield pg
+    pg.close()
+
+
+@pytest.fixture(scope="module")
+def retail(context):
+    """The retail kit's studio and one page open on it, shared by the tests that use :func:`studio`."""
+    vb = VirtualBrick(BrickConfig(programs={"echo.rxe": "echo"}), seed=3)
+    studio_brick = Brick(open_transport("emu://", brick=vb, clock="realtime"))
+    other = Brick(open_transport("emu://", brick=vb, clock="realtime"))  # "another program on the PC"
+    try:
+        with Studio(brick=studio_brick) as s:
+            s.rig, s.page = SimpleNamespace(vb=vb, other=other), context.new_page()
+            s.page.goto(s.page_url)
+            yield s
+            s.page.close()
+    finally:
+        other.close()
+        studio_brick.close()
+        vb.close()
+
+
+def fresh(s) -> None:
+    """Bring the shared brick back to rest, as another client would: no program, motors coasting, no friction,
+    a blank screen."""
+    o = s.rig.other
+    try:
+        o.stop_program()
+    except status.StatusError:  # none running
+        pass
+    for port in range(3):
+        o.set_output_state(port, 0, mode=0, run_state=0)
+        o.write_iomap(ph.MODULE_ID, ph.field_offset("friction_nm", port), ph.pack_field("friction_nm", 0.0))
+    o.write_iomap(ModuleId.DISPLAY, DISPLAY_SCREEN_OFFSET, bytes(DISPLAY_SCREEN_BYTES))
+
+
+@pytest.fixture
+def studio(retail):
+    fresh(retail)
+    yield retail
 
 
 def wait_value(page, rid: str, predicate, what: str, timeout_s: float = TIMEOUT_S) -> float:
@@ -114,38 +161,8 @@ def wait_until(check, what: str, page):
         page.wait_for_timeout(50)
 
 
-def test_screen_shows_what_a_program_drew(studio, page):
-    page.goto(studio.page_url)
-    page.locator(".nxt-screen canvas").first.wait_for(timeout=TIMEOUT_S * 1000)
-    assert dark_pixels(page, 0, 0, 1, 1) == 0  # a blank LCD
-    page.locator("input[type=file]").set_input_files(PROGRAM)  # the page's upload control
-    wait_until(lambda: page.locator("select").first.input_value() == "hello.rxe", "hello.rxe uploaded", page)
-    page.get_by_role("button", name="▶ start").click(timeout=TIMEOUT_S * 1000)
-    wait_until(lambda: page.locator("#program").text_content() == "hello.rxe", "hello.rxe running", page)
-    # "NXT studio" on the top line (left half) and the rectangle at the right; nothing at the far right edge
-    wait_until(lambda: dark_pixels(page, 0, 0, 0.5, 0.125) > 60, "text on the top line", page)
-    assert dark_pixels(page, 0.58, 0.55, 0.62, 0.95) > 20  # the rectangle's left edge (x = 60)
-    assert dark_pixels(page, 0.985, 0, 1, 1) == 0
-    wait_value(page, "motor-A-rotation", lambda v: v > 90, "the program turning motor A")
-    page.get_by_role("button", name="press the touch sensor").click(timeout=TIMEOUT_S * 1000)
-    wait_value(page, "sensor-1-value", lambda v: v == 1, "the touch sensor the program set up, pressed")
-    screenshot(page, "studio-program.png", full_page=True)
-
-
-def test_readouts_follow_a_motor_run_by_another_client(studio, page):
-    page.goto(studio.page_url)
-    wait_value(page, "motor-B-rotation", lambda v: v == 0, "motor B at rest")
-    studio.rig.other.set_output_state("B", 60)
-    first = wait_value(page, "motor-B-rotation", lambda v: v > 90, "motor B turning")
-    wait_value(page, "motor-B-rotation", lambda v: v > first + 180, "motor B still turning")
-    wait_value(page, "motor-B-speed", lambda v: v > 300, "motor B speed")
-    truth = studio.rig.other.get_output_state("B").rotation_count_deg
-    shown = float(page.locator("#motor-B-rotation").text_content())
-    assert 0 <= truth - shown < 600  # the page lags the brick by its refresh (5/s) and the browser's pace
-
-
-def test_friction_slider_slows_a_regulated_motor_whose_pwm_rises(studio, page):
-    page.goto(studio.page_url)
+def test_friction_slider_slows_a_regulated_motor_whose_pwm_rises(studio):
+    page = studio.page
     page.get_by_role("button", name="run").first.click(timeout=TIMEOUT_S * 1000)  # motor A, 50 %, regulated
     wait_value(page, "motor-A-speed", lambda v: 420 < v < 580, "motor A at its regulated speed")
     free_pwm = wait_value(page, "motor-A-pwm", lambda v: v > 0, "motor A PWM")
@@ -157,6 +174,38 @@ def test_friction_slider_slows_a_regulated_motor_whose_pwm_rises(studio, page):
     assert studio.rig.vb.world.motors[0]._ext_fric > 0.05
     wait_value(page, "motor-A-speed", lambda v: 400 < v < 600, "the regulator holding the speed")
     screenshot(page, "studio-lab21.png", full_page=True)
+
+
+def test_screen_shows_what_a_program_drew(studio):
+    page = studio.page
+    page.locator(".nxt-screen canvas").first.wait_for(timeout=TIMEOUT_S * 1000)
+    wait_until(lambda: dark_pixels(page, 0, 0, 1, 1) == 0, "a blank LCD", page)
+    rest = studio.rig.other.get_output_state("A").rotation_count_deg
+    page.locator("input[type=file]").set_input_files(PROGRAM)  # the page's upload control
+    wait_until(lambda: page.locator("select").first.input_value() == "hello.rxe", "hello.rxe uploaded", page)
+    page.get_by_role("button", name="▶ start").click(timeout=TIMEOUT_S * 1000)
+    wait_until(lambda: page.locator("#program").text_content() == "hello.rxe", "hello.rxe running", page)
+    # "NXT studio" on the top line (left half) and the rectangle at the right; nothing at the far right edge
+    wait_until(lambda: dark_pixels(page, 0, 0, 0.5, 0.125) > 60, "text on the top line", page)
+    assert dark_pixels(page, 0.58, 0.55, 0.62, 0.95) > 20  # the rectangle's left edge (x = 60)
+    assert dark_pixels(page, 0.985, 0, 1, 1) == 0
+    wait_value(page, "motor-A-rotation", lambda v: v > rest + 90, "the program turning motor A")
+    page.get_by_role("button", name="press the touch sensor").click(timeout=TIMEOUT_S * 1000)
+    wait_value(page, "sensor-1-value", lambda v: v == 1, "the touch sensor the program set up, pressed")
+    screenshot(page, "studio-program.png", full_page=True)
+
+
+def test_readouts_follow_a_motor_run_by_another_client(studio):
+    page = studio.page
+    rest = studio.rig.other.get_output_state("B").rotation_count_deg
+    wait_value(page, "motor-B-rotation", lambda v: v == rest, "motor B at rest")
+    studio.rig.other.set_output_state("B", 60)
+    first = wait_value(page, "motor-B-rotation", lambda v: v > rest + 90, "motor B turning")
+    wait_value(page, "motor-B-rotation", lambda v: v > first + 180, "motor B still turning")
+    wait_value(page, "motor-B-speed", lambda v: v > 300, "motor B speed")
+    truth = studio.rig.other.get_output_state("B").rotation_count_deg
+    shown = float(page.locator("#motor-B-rotation").text_content())
+    assert 0 <= truth - shown < 600  # the page lags the brick by its refresh (5/s) and the browser's pace
 
 
 def test_token_is_required_when_bound_off_loopback(make_rig, page):

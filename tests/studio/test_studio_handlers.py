@@ -16,7 +16,7 @@ from emulator import BrickConfig  # noqa: E402
 from emulator import physics as ph  # noqa: E402
 from hil.studio.controls import Controls, StudioError  # noqa: E402
 from hil.studio.poller import BrickPoller  # noqa: E402
-from hil.studio.signals import decode_screen  # noqa: E402
+from hil.studio.signals import SpeedEstimator, decode_screen  # noqa: E402
 from hil.studio.view import READOUT_EVERY, StudioView  # noqa: E402
 from nxt_proto.constants import ModuleId  # noqa: E402
 from nxt_proto.iomap import DISPLAY_SCREEN_OFFSET  # noqa: E402
@@ -271,3 +271,11 @@ def test_the_page_keeps_the_window_and_a_pause_loads_everything(rig):
     view.on_window(5.0)
     kept = view.scope_source.data["t_s"]
     assert 5.0 <= kept[-1] - kept[0] <= 5.0 * 1.3 and view.x_range.follow_interval == 5.0
+
+
+def test_speed_starts_afresh_when_the_count_is_reset():
+    est = SpeedEstimator()
+    speeds = [est.update(0.02 * i, 10 * i) for i in range(20)]  # 500 °/s
+    assert speeds[-1] == pytest.approx(500)
+    assert est.update(0.40, 0) == 0.0  # 190° → 0 in 20 ms: a program started (the firmware zeroes the counts)
+    assert est.update(0.42, 10) == pytest.approx(500)  # not -9000 °/s
