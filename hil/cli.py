@@ -17,6 +17,7 @@ command imports what it needs when it runs, so ``decode``, ``info`` and ``--help
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import json
 import os
@@ -672,6 +673,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``nxt-hil``; returns the exit code (the console script exits with it)."""
     from .brick import install_signal_handlers
 
+    from_console = argv is None
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv)
     passthrough = _REGISTRY.get(argv[0]) if argv else None
@@ -687,6 +689,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"nxt-hil: {argv[0]}: these command modules failed to load: {failed}", file=sys.stderr)
         return int(exc.code or 0)
     restore = install_signal_handlers()
+    if from_console:
+        # The interpreter's and the imports' objects live as long as the process: keep the collector from walking
+        # them on every full collection (~40-50 ms of a 1 s lab).  Not when called in a process that goes on
+        # (tests, a user's script), whose garbage up to here would then never be collected.
+        gc.freeze()
     try:
         code = args._run(args)
         return 0 if code is None else int(code)
