@@ -1,6 +1,6 @@
 """The studio's page: one Bokeh document per browser tab, a thin view over a :class:`BrickPoller`.
 
-State flows one way: a periodic callback (25 per second) copies what the poller last read into the readouts, the
+State flows one way: a periodic callback (≈ 28 per second) copies what the poller last read into the readouts, the
 screen and the scope's source (``ColumnDataSource.stream``, so only new samples travel).  An update sends only
 what changed — one stream message for both charts, a readout only when its text differs, the telegram list only
 when a telegram arrived — so an idle page costs nothing, and the browser (whose painting is what limits the rate
@@ -37,6 +37,7 @@ from bokeh.models import (
     InlineStyleSheet,
     LinearColorMapper,
     MultiChoice,
+    Range1d,
     Select,
     Slider,
     Toggle,
@@ -53,15 +54,17 @@ from .signals import OUTPUT_LETTERS, SIGNAL_BY_NAME, SIGNALS, describe_mode, sen
 
 __all__ = ["StudioView", "UPDATE_MS", "DEFAULT_TRACES"]
 
-#: The page's update period: 25 updates a second, so that the scope's ≥ 20 holds with the event loop's jitter
-#: (Tornado skips a periodic callback's missed slots: at 50 ms any late tick made it fewer than 20).
-UPDATE_MS = 40
-#: Text readouts change every this many updates (5 a second: as fast as one can read, and cheap for the browser,
+#: The page's update period: ≈ 28 updates a second, so that the scope's ≥ 20 holds with the jitter of a loaded
+#: host — Tornado skips a periodic callback's late slots, an update finds no new row when the poller was late,
+#: and two updates that reach the browser within one frame are painted as one (at 50 ms, 20 a second, any of
+#: these made it fewer than 20).
+UPDATE_MS = 35
+#: Text readouts change every this many updates (≈ 5 a second: as fast as one can read, and cheap for the browser,
 #: which re-renders and re-lays out a text block at each change).
-READOUT_EVERY = 5
-#: The telegram list and the status line every this many updates (5 a second), the polling rate line once a second.
-TELEGRAMS_EVERY = 5
-RATE_EVERY = 25
+READOUT_EVERY = round(200 / UPDATE_MS)
+#: The telegram list and the status line as often; the polling rate line once a second.
+TELEGRAMS_EVERY = READOUT_EVERY
+RATE_EVERY = round(1000 / UPDATE_MS)
 #: What the two scope charts show when the page opens (lab 2.1: the regulated motor's speed, and its PWM).
 DEFAULT_TRACES = (["A.speed_deg_per_s"], ["A.pwm_percent", "A.power"])
 #: … and with the balancing robot: its pitch, and the PWM of its wheels (B, C).
@@ -286,10 +289,12 @@ class StudioView:
     def _scope_panel(self):
         # only the columns of lines on a chart travel: a column is added when its signal is first chosen
         self.scope_source = ColumnDataSource({"t_s": []}, name="scope-data")
-        # The ranges follow the data in the browser, which would send every new start/end back to the server
-        # (a PATCH-DOC and its reply per frame, for nothing: the server never reads them): not synced back.
-        self.x_range = DataRange1d(follow="end", follow_interval=10.0, range_padding=0, only_visible=True,
-                                   syncable=False)
+        # The time axis moves in steps (a tenth of the window, when the newest sample reaches its end), set here:
+        # a range that follows the data in the browser changes during each paint, which makes BokehJS paint both
+        # charts once more (a third of the frames, showing nothing new). Neither range is synced back: the browser
+        # would send every new start/end of its own to the server, which never reads them.
+        self._window_s = self._x_end = float(_WINDOWS_S[1])  # 10 s to begin with
+        self.x_range = Range1d(0.0, self._x_end, syncable=False)
         self.charts, self.choosers, self.lines, self.legends = [], [], [], []
         robot = bool(self.physics0 and self.physics0["features"] & ph.FEATURE_PUSH)
         for i, traces in enumerate(ROBOT_TRACES if robot else DEFAULT_TRACES):
@@ -314,9 +319,8 @@ class StudioView:
             self.choosers.append(chooser)
         self.pause = Toggle(label="⏸ pause", width=100)
         self.pause.on_change("active", lambda a, o, n: self.on_pause(n))
-        self.window = Select(title="window [s]", options=list(_WINDOWS_S), value="10", width=90)
+        self.window = Select(title="window [s]", options=list(_WINDOWS_S), value=_WINDOWS_S[1], width=90)
         self.window.on_change("value", lambda a, o, n: self.on_window(float(n)))
-        self._window_s = float(self.window.value)
         self.csv = self._div(f'<a href="{_esc(self._csv_href())}" download="nxt-scope.csv" id="csv-export">'
                              '⬇ export CSV</a> <span class="note">(every signal, the last two minutes)</span>',
                              width=400)
@@ -427,14 +431,15 @@ class StudioView:
     def on_pause(self, paused: bool) -> None:
         self.paused = bool(paused)
         self.pause.label = "▶ resume" if paused else "⏸ pause"
-        self.x_range.follow = None if paused else "end"
         self._reload(None if paused else self._window_s)  # paused: all the poller holds; resumed: no gap
+        if not paused:
+            self._step_time_axis(force=True)
 
     def on_window(self, seconds: float) -> None:
         self._window_s = seconds
-        self.x_range.follow_interval = seconds
         if not self.paused:
             self._reload(seconds)
+            self._step_time_axis(force=True)
 
     def _line(self, chart: int, name: str):
         """The chart's line of signal ``name``, made the first time it is chosen (fewer models, a faster page)."""
@@ -502,6 +507,16 @@ class StudioView:
 
     def _stream(self, rows: list[dict[str, float]]) -> None:
         self.scope_source.stream(self._columns(rows), rollover=self._rollover())
+        self._step_time_axis()
+
+    def _step_time_axis(self, force: bool = False) -> None:
+        """Show the window up to a step past the newest sample, once that sample reaches the window's end."""
+        t = self.scope_source.data["t_s"]
+        newest = t[-1] if len(t) else 0.0
+        if force or newest >= self._x_end:
+            step = self._window_s / 10
+            self._x_end = max(self._window_s, (math.floor(newest / step) + 1) * step)
+            self.x_range.update(start=self._x_end - self._window_s, end=self._x_end)
 
     def _rollover(self) -> int:
         """Rows to keep for the window: its length at the rate rows arrive, plus the margin."""

@@ -270,7 +270,8 @@ def test_the_page_keeps_the_window_and_a_pause_loads_everything(rig):
     view.on_pause(False)
     view.on_window(5.0)
     kept = view.scope_source.data["t_s"]
-    assert 5.0 <= kept[-1] - kept[0] <= 5.0 * 1.3 and view.x_range.follow_interval == 5.0
+    assert 5.0 <= kept[-1] - kept[0] <= 5.0 * 1.3
+    assert view.x_range.end - view.x_range.start == 5.0 and 0 < view.x_range.end - kept[-1] <= 0.5  # a step ahead
 
 
 def test_speed_starts_afresh_when_the_count_is_reset():

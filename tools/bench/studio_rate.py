@@ -3,9 +3,9 @@
 Two pages are served, each by its own process, and watched in turn by the same headless Debian Chromium (Playwright):
 
 - **studio**: what ``nxt-hil studio --brick emu://`` serves (``hil.studio.app.Studio``), motor A running;
-- **baseline**: a bare Bokeh server page with the studio's two scope charts (same size, tools, shared following
-  time axis) streaming one sine each at the studio's period (``UPDATE_MS``) — what Bokeh and this browser can do
-  at best on this machine, with no readouts, screen, widgets or brick.
+- **baseline**: a bare Bokeh server page with the studio's two scope charts (same size, tools, shared time axis
+  stepped by the server) streaming one sine each at the studio's period (``UPDATE_MS``) — what Bokeh and this
+  browser can do at best on this machine, with no readouts, screen, widgets or brick.
 
 In the page, for ``--seconds``, it counts each scope's real repaints (BokehJS ``PlotView.repainted``) that show new
 data (the last time stamp of the chart's source changed since its previous paint): that is the rate a user sees,
@@ -40,7 +40,7 @@ COUNT_JS = """ms => new Promise(res => {
     const cb = ev => { const k = ev.constructor.name + ':' + (ev.attr || ''); counts[k] = (counts[k] || 0) + 1; };
     doc.on_change(cb);
     const scopes = [...window.Bokeh.index.all_views()].filter(
-        v => v.repainted && String(v.model.name || '').startsWith('scope'));
+        v => v.repainted && /^scope/.test(v.model.name || (v.model.title && v.model.title.text) || ''));
     const fresh = scopes.map(() => 0), paints = scopes.map(() => 0), last = scopes.map(() => null);
     const slots = scopes.map((v, i) => () => {
         paints[i]++;
@@ -109,7 +109,7 @@ def serve_studio(stats: LoopStats):
 
 def serve_baseline(stats: LoopStats):
     """The studio's two charts and nothing else, streaming a sine sampled at 50 Hz (the studio's poll rate)."""
-    from bokeh.models import ColumnDataSource, DataRange1d
+    from bokeh.models import ColumnDataSource, DataRange1d, Range1d
     from bokeh.plotting import figure
 
     from hil.studio.server import StudioServer
@@ -118,8 +118,7 @@ def serve_baseline(stats: LoopStats):
     t_start = time.monotonic()
 
     def make(doc, *_args, **_kw):
-        x_range = DataRange1d(follow="end", follow_interval=10.0, range_padding=0, only_visible=True,
-                              syncable=False)
+        x_range = Range1d(0.0, 10.0, syncable=False)  # stepped by the server, as the studio's
         source = ColumnDataSource({"t_s": [], "y": []})
         sent = [0]
         for i in range(2):
@@ -136,6 +135,8 @@ def serve_baseline(stats: LoopStats):
             ts = [k / 50 for k in range(sent[0], n)]
             sent[0] = n
             source.stream({"t_s": ts, "y": [math.sin(t) for t in ts]}, rollover=int(12.5 * 50))
+            if ts and ts[-1] >= x_range.end:
+                x_range.update(start=math.floor(ts[-1]) + 1 - 10.0, end=math.floor(ts[-1]) + 1.0)
 
         doc.add_periodic_callback(update, UPDATE_MS)
 
