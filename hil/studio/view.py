@@ -475,10 +475,14 @@ class StudioView:
         change is one websocket message, which the browser applies and lays out)."""
         self._tick += 1
         p = self.poller
-        seq, rows = p.scope.since(self._seq)
+        first, (seq, rows) = self._seq == 0, p.scope.since(self._seq)
         self._seq = seq
         if rows and not self.paused:
-            self._stream(rows)
+            if first and len(rows) > self._rollover():  # a tab opened on a running studio: the window only
+                self._reload(self._window_s)
+                self._step_time_axis(force=True)
+            else:
+                self._stream(rows)
         if p.brick is None:
             return
         snap = p.latest

@@ -280,3 +280,17 @@ def test_speed_starts_afresh_when_the_count_is_reset():
     assert speeds[-1] == pytest.approx(500)
     assert est.update(0.40, 0) == 0.0  # 190° → 0 in 20 ms: a program started (the firmware zeroes the counts)
     assert est.update(0.42, 10) == pytest.approx(500)  # not -9000 °/s
+
+
+def test_a_tab_opened_later_gets_the_window_not_the_whole_buffer(rig):
+    poller, _ = make_view(rig)
+    for _ in range(600):  # 30 s of rows before the second tab opens
+        poller.brick.sleep(0.05)
+        poller.poll_once()
+    late = StudioView(Document(), poller, Controls(rig.studio_brick, emulator=True))
+    streamed: list[int] = []
+    late.doc.on_change(lambda e: streamed.append(len(e.data["t_s"])) if hasattr(e, "rollover") else None)
+    late.update()
+    assert streamed == []  # not the 601 rows the poller holds, to be trimmed by the browser
+    kept = late.scope_source.data["t_s"]
+    assert 10.0 <= kept[-1] - kept[0] <= 10.0 * 1.3 and late.x_range.start <= kept[-1] <= late.x_range.end
