@@ -305,6 +305,10 @@ class StudioView:
             # reads CSS variables): the chart's name is in the key above it, not a title; no minor ticks.
             fig.toolbar.logo = None
             fig.axis.minor_tick_line_color = None
+            # and few tick labels: BokehJS measures each one twice a paint (its extent, then whether the axis
+            # changed size), the largest single cost of a frame
+            fig.xaxis.ticker.desired_num_ticks = 5
+            fig.yaxis.ticker.desired_num_ticks = 4
             self.charts.append(fig)
             self.lines.append({})
             # The key is HTML above the chart, not a Bokeh Legend: BokehJS rebuilds a legend's DOM whenever its

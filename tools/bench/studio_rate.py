@@ -126,6 +126,8 @@ def serve_baseline(stats: LoopStats):
                          min_border_left=70, tools="xpan,xwheel_zoom,box_zoom,reset,save",
                          x_axis_label="time [s]", name=f"scope {i + 1}")
             fig.axis.minor_tick_line_color = None
+            fig.xaxis.ticker.desired_num_ticks = 5
+            fig.yaxis.ticker.desired_num_ticks = 4
             fig.line("t_s", "y", source=source, line_width=2)
             doc.add_root(fig)
 
