@@ -142,7 +142,10 @@ class VirtualBrick:
         # Steady stretches (docs/architecture.md, "Steady passes"): a module that is not idle may still know that
         # the next passes only count (motors at a held PWM, a sensor read whose value only the last pass keeps);
         # such a stretch runs as held passes (module counters, the world's held steps) and one ordinary last pass.
-        # A module without steady_ms holds only while idle (idle_ms, its skip).
+        # A module without steady_ms holds only while idle (idle_ms, its skip).  Only on the virtual clock: a brick on
+        # the real-time clock ticks its steady passes (it runs about one pass per wall ms anyway, and a served brick
+        # that held them failed the served sysid lab in 6 of 11 runs — identified gain 10-35 % high — for a reason not
+        # found: the same telegrams and run_for calls on the virtual clock give the bits of ticking, test_batch.py).
         # the output module first: pending updates (a new PWM) are what most often keeps a pass from holding
         self._steady_checks = [m.steady_ms for m in ticked if hasattr(m, "steady_ms")]
         self._steady_idle = [m.idle_ms for m in ticked if not hasattr(m, "steady_ms") and hasattr(m, "idle_ms")]
@@ -245,7 +248,7 @@ class VirtualBrick:
             try:
                 tick = self._pass
                 can_idle = self._can_idle
-                misses = 0 if self._can_hold else _STEADY_RETRIES
+                misses = 0 if self._can_hold and not self._keep_horizon else _STEADY_RETRIES
                 while left > 0:
                     if not can_idle:
                         ahead = 0

@@ -195,6 +195,8 @@ class HiTechnicGyroDevice:
         src = as_source(rate_source)
         self._t_s = 0.0
         rate = (lambda: src(self._t_s))  # noqa: E731 — the plant model wants f()
+        if getattr(rate_source, "pure", False):
+            rate = rate_source  # a plant signal's own getter (zero arguments): two calls fewer per reading
         if gyro is None:
             if HiTechnicGyro is not None:
                 gyro = HiTechnicGyro(offset_counts=offset_counts, drift_counts_per_s=drift_counts_per_s,

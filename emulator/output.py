@@ -191,7 +191,15 @@ class Output:
             if p.run_state == _RAMPDOWN:
                 self._ramp_down(i, p)
             if p.run_state == _RUNNING:
-                self._tacho_limit_control(i, p)
+                if p.run_forever:  # _tacho_limit_control's unlimited branch written out (every pass of a driven motor)
+                    if p.tacho > MAX_COUNT_TO_RUN:
+                        p.tacho = 0
+                    if p.target_speed != 0:
+                        p.to_run = p.tacho
+                    if p.regulation == 0:
+                        p.actual_speed = p.target_speed
+                else:
+                    self._tacho_limit_control(i, p)
             if p.run_state == _IDLE:
                 # §6: IDLE forces coast every ms and walks |PWM| (and the speed set points) down by 1.
                 p.brake = False
@@ -719,10 +727,14 @@ class Output:
 
     # --- IO map (§3) ------------------------------------------------------------------------------------------
     def _record(self, p: _Port) -> bytes:
+        # the s32/s16/s8 wraps of emulator.cint written out as ((x + 2^(n−1)) mod 2^n) − 2^(n−1), the same values
+        # (ReadIOMap, the counters' hot query, packs seven of them per port)
         return _RECORD.pack(
-            _s32(p.tacho), _s32(p.block), _s32(p.rotation), p.tacho_limit & 0xFFFFFFFF, _s16(p.motor_rpm),
-            p.flags, p.mode, _s8(p.speed), _s8(p.actual_speed), p.reg_p_io & 0xFF, p.reg_i_io & 0xFF,
-            p.reg_d_io & 0xFF, p.run_state_io & 0xFF, p.reg_mode & 0xFF, p.overloaded & 0xFF, _s8(p.turn),
+            ((p.tacho + 0x80000000) & 0xFFFFFFFF) - 0x80000000, ((p.block + 0x80000000) & 0xFFFFFFFF) - 0x80000000,
+            ((p.rotation + 0x80000000) & 0xFFFFFFFF) - 0x80000000, p.tacho_limit & 0xFFFFFFFF,
+            ((p.motor_rpm + 0x8000) & 0xFFFF) - 0x8000, p.flags, p.mode, ((p.speed + 0x80) & 0xFF) - 0x80,
+            ((p.actual_speed + 0x80) & 0xFF) - 0x80, p.reg_p_io & 0xFF, p.reg_i_io & 0xFF, p.reg_d_io & 0xFF,
+            p.run_state_io & 0xFF, p.reg_mode & 0xFF, p.overloaded & 0xFF, ((p.turn + 0x80) & 0xFF) - 0x80,
         )
 
     def _iomap(self) -> bytes:

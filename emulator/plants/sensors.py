@@ -119,7 +119,8 @@ class HiTechnicGyro:
         rate = float(self.rate_source())
         lim = self.RANGE_DEG_PER_S
         rate = lim if rate > lim else (-lim if rate < -lim else rate)
-        value = self.bias_counts + rate * self.counts_per_deg_per_s
+        # bias_counts written out (a reading per 1 ms pass): the same float operations in the same order
+        value = self.offset_counts + self.drift_counts_per_s * self.t_s + self._walk + rate * self.counts_per_deg_per_s
         if self.noise_std_counts > 0.0:
             value += self.noise_std_counts * float(self.rng.standard_normal())
         raw = int(round(value))
