@@ -37,7 +37,11 @@ class BrickClock:
         self._lock = threading.Lock()
 
     def monotonic(self) -> float:
-        return (self.brick.now_ms + self._carry_ms) / 1000.0
+        brick = self.brick
+        # a VirtualBrick never put on the real-time clock: its time is the plain counter (the property would only
+        # look for a real-time catch-up; a control loop reads the time a dozen times per period)
+        ms = brick._now_ms if getattr(brick, "_realtime", True) is None else brick.now_ms
+        return (ms + self._carry_ms) / 1000.0
 
     def sleep(self, seconds: float) -> None:
         self.advance_ms(seconds * 1000.0)
