@@ -144,8 +144,9 @@ class VirtualBrick:
         # such a stretch runs as held passes (module counters, the world's held steps) and one ordinary last pass.
         # A module without steady_ms holds only while idle (idle_ms, its skip).  Only on the virtual clock: a brick on
         # the real-time clock ticks its steady passes (it runs about one pass per wall ms anyway, and a served brick
-        # that held them failed the served sysid lab in 6 of 11 runs — identified gain 10-35 % high — for a reason not
-        # found: the same telegrams and run_for calls on the virtual clock give the bits of ticking, test_batch.py).
+        # that held them failed the served sysid lab in 6 of 11 runs at load 3-5 — identified gain 10-35 % high; 6 of 6
+        # passed on a quiet host — for a reason not found: the same telegrams and run_for calls on the virtual clock
+        # give the bits of ticking, test_batch.py).
         # the output module first: pending updates (a new PWM) are what most often keeps a pass from holding
         self._steady_checks = [m.steady_ms for m in ticked if hasattr(m, "steady_ms")]
         self._steady_idle = [m.idle_ms for m in ticked if not hasattr(m, "steady_ms") and hasattr(m, "idle_ms")]
