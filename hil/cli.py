@@ -674,6 +674,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .brick import install_signal_handlers
 
     from_console = argv is None
+    if from_console and "numpy" not in sys.modules:
+        # Every matrix a command meets is small (4x4 designs, short records): OpenBLAS's worker threads only spin
+        # after each call, ~0.4 s of CPU in a 1 s lab on the other core.  A user's own setting wins.
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv)
     passthrough = _REGISTRY.get(argv[0]) if argv else None

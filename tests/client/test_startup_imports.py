@@ -41,3 +41,17 @@ def test_nxtway_lab_loads_matplotlib_only_to_draw_and_nothing_else_heavy(tmp_pat
 def test_importing_loads_nothing_heavy(module):
     """Names used at import are cheap: python-control, scipy.optimize and matplotlib load in the functions."""
     assert _loaded_at_exit(f"import {module}") == set()
+
+
+@pytest.mark.parametrize("given,expected", [(None, "1"), ("3", "3")])
+def test_the_console_script_runs_blas_on_one_thread_unless_the_user_says(given, expected):
+    # the commands' matrices are tiny: OpenBLAS's workers would only spin after each call (CPU on the other core)
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    code = ("import os, sys\nfrom hil.cli import main\nsys.argv = ['nxt-hil', '--help']\nmain()\n"
+            "print('THREADS', os.environ.get('OPENBLAS_NUM_THREADS'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert f"THREADS {expected}" in done.stdout, done.stdout[-500:] + done.stderr
