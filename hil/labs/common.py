@@ -230,6 +230,18 @@ def jsonable(value: Any) -> Any:
     return value
 
 
+def summary_head(lab: str, brick_url: str, options: Mapping[str, Any], *, emulated: bool,
+                 mode: str | None = None) -> dict[str, Any]:
+    """The fields every lab's summary.json starts with: the lab, the brick URL, the mode when the lab has several,
+    whether the brick was emulated (an ``emu://`` URL, or a served emulator the lab recognised) and the options."""
+    head: dict[str, Any] = {"lab": lab, "brick": brick_url}
+    if mode is not None:
+        head["mode"] = mode
+    head["emulated"] = is_emu(brick_url) or emulated
+    head["options"] = dict(options)
+    return head
+
+
 def write_summary(out_dir: Path, summary: Mapping[str, Any]) -> Path:
     path = Path(out_dir) / "summary.json"
     path.parent.mkdir(parents=True, exist_ok=True)

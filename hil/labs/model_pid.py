@@ -30,12 +30,12 @@ from hil.labs.common import (
     FixedRate,
     choose_period_s,
     drive_unregulated,
-    is_emu,
     measure_round_trip_s,
     open_brick,
     plant_info,
     print_table,
     read_motor,
+    summary_head,
     write_csv,
     write_summary,
 )
@@ -150,10 +150,7 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/model-pid", **opti
     g = design.gains
     mg = design.margins
     summary: dict[str, Any] = {
-        "lab": NAME,
-        "brick": brick_url,
-        "emulated": is_emu(brick_url) or emulated,
-        "options": {k: o[k] for k in DEFAULTS if k not in ("model",)},
+        **summary_head(NAME, brick_url, {k: o[k] for k in DEFAULTS if k != "model"}, emulated=emulated),
         "ts_s": ts,
         "round_trip_s": rtt,
         "model": model_d,

@@ -28,11 +28,11 @@ from hil.labs.common import (
     FixedRate,
     LabError,
     encoder_speed,
-    is_emu,
     open_brick,
     plant_info,
     print_table,
     read_motor,
+    summary_head,
     write_summary,
 )
 from hil.labs.onbrick import run_program, summary_fields, virtual_brick
@@ -56,6 +56,13 @@ DEFAULTS: dict[str, Any] = {
     "link": None,
     "seed": None,
 }
+
+
+def friction_note(emulated: bool, friction_nm: float, when: str = "") -> str:
+    """What the summary says of the friction: the emulated torque (and ``when`` it acts), or the student's hand."""
+    if not emulated:
+        return "by hand: the student's, during the stated window (neither applied nor measured here)"
+    return f"emulated: {friction_nm:g} N·m on the hub{when}" if friction_nm else "none"
 
 
 def _settle_time(t: np.ndarray, v: np.ndarray, start: float, stop: float, ref: float, band: float) -> float:
@@ -151,14 +158,9 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/pid-observe", **op
                                  twin={"PWM [%]": data["actual_pwm_percent"]}, twin_ylabel="PWM [%]",
                                  title=f"Firmware speed regulation, power {o['power']}, friction {w0:.1f}–{w1:.1f} s")
     summary: dict[str, Any] = {
-        "lab": NAME,
-        "brick": brick_url,
-        "mode": "pc",
-        "emulated": is_emu(brick_url) or emulated,
-        "options": {k: o[k] for k in DEFAULTS},
+        **summary_head(NAME, brick_url, {k: o[k] for k in DEFAULTS}, emulated=emulated, mode="pc"),
         "friction_window_s": [w0, w1],
-        "friction": (f"emulated: {float(o['friction_nm']):g} N·m on the hub" if o["friction_nm"] else "none")
-        if emulated else "by hand: the student's, during the stated window (neither applied nor measured here)",
+        "friction": friction_note(emulated, float(o["friction_nm"])),
         **metrics,
         "samples": len(t_s),
         "overruns": overruns,
@@ -250,16 +252,10 @@ def _run_on_brick(brick_url: str, out: Path, o: dict[str, Any], f0: float, f1: f
                                  title=f"On the brick (pid_observe.rxe): power {o['power']}, friction "
                                        f"{f0:.1f}–{f1:.1f} s")
     summary: dict[str, Any] = {
-        "lab": NAME,
-        "brick": brick_url,
-        "mode": "on-brick",
-        "emulated": is_emu(brick_url) or emulated,
-        "options": {k: o[k] for k in DEFAULTS},
+        **summary_head(NAME, brick_url, {k: o[k] for k in DEFAULTS}, emulated=emulated, mode="on-brick"),
         **summary_fields(got["run"]),
         "friction_window_s": [f0, f1],
-        "friction": (f"emulated: {float(o['friction_nm']):g} N·m on the hub, from the program's start"
-                     if o["friction_nm"] else "none") if emulated
-        else "by hand: the student's, during the stated window (neither applied nor measured here)",
+        "friction": friction_note(emulated, float(o["friction_nm"]), ", from the program's start"),
         **metrics,
         "speed_before_deg_per_s": phases["before"],
         "speed_during_deg_per_s": phases["during"],

@@ -42,12 +42,12 @@ from hil.labs.common import (
     LabError,
     choose_period_s,
     drive_unregulated,
-    is_emu,
     measure_round_trip_s,
     open_brick,
     plant_info,
     print_table,
     read_motor,
+    summary_head,
     write_csv,
     write_summary,
 )
@@ -242,11 +242,7 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/pid-position", **o
                                    ylabel="position [°]", title="Dead zone: P-only control, small and large setpoint"),
     ]
     summary: dict[str, Any] = {
-        "lab": NAME,
-        "brick": brick_url,
-        "mode": "pc",
-        "emulated": is_emu(brick_url) or emulated,
-        "options": {k: o[k] for k in DEFAULTS},
+        **summary_head(NAME, brick_url, {k: o[k] for k in DEFAULTS}, emulated=emulated, mode="pc"),
         "ts_s": ts,
         "round_trip_s": rtt,
         "sweep": sweep_summary(sweep),
@@ -392,11 +388,7 @@ def run_on_brick(brick_url: str, out: Path, o: dict[str, Any]) -> dict[str, Any]
         ylabel="position [°]", title="On the brick: P-only, small and large setpoint"))
     runs = len(sweep_runs) + len(steps) + len(deadzone_runs)
     summary: dict[str, Any] = {
-        "lab": NAME,
-        "brick": brick_url,
-        "mode": "on-brick",
-        "emulated": is_emu(brick_url) or emulated,
-        "options": {k: o[k] for k in DEFAULTS},
+        **summary_head(NAME, brick_url, {k: o[k] for k in DEFAULTS}, emulated=emulated, mode="on-brick"),
         **summary_fields(last_run),
         "program_runs": runs,
         "ts_s": ts,

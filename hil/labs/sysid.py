@@ -32,12 +32,12 @@ from hil.labs.common import (
     choose_period_s,
     drive_unregulated,
     encoder_speed,
-    is_emu,
     measure_round_trip_s,
     open_brick,
     plant_info,
     print_table,
     read_motor,
+    summary_head,
     write_csv,
     write_summary,
 )
@@ -178,10 +178,7 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/sysid", **options:
     md = model_dict(model)
     md["input_delay_s"] = float(getattr(model, "input_delay_s", 0.0) or 0.0)
     summary: dict[str, Any] = {
-        "lab": NAME,
-        "brick": brick_url,
-        "emulated": is_emu(brick_url) or emulated,
-        "options": {k: o[k] for k in DEFAULTS},
+        **summary_head(NAME, brick_url, {k: o[k] for k in DEFAULTS}, emulated=emulated),
         "ts_s": ts,
         "round_trip_s": rtt,
         "model": md,
