@@ -54,3 +54,32 @@ def test_off_loopback_gets_a_token_and_an_empty_one_is_refused():
     assert StudioServer(None, None, token="s3cret").token == "s3cret"
     with pytest.raises(ValueError, match="needs a token"):
         StudioServer(None, None, host="0.0.0.0", token="")
+
+
+def test_open_shows_the_page_and_a_bluetooth_brick_is_said_to_be_slow(monkeypatch, capsys, tmp_path):
+    """``--open`` hands the page's address to the default browser; on a Bluetooth link the studio says, on the page
+    and on stderr, that it polls slowly (≈ 16 requests/s)."""
+    import argparse
+    import webbrowser
+
+    from hil.studio import cli as studio_cli
+
+    opened: list[str] = []
+    monkeypatch.setattr(webbrowser, "open", opened.append)
+    monkeypatch.setattr(StudioServer, "wait", lambda self: None)  # serve nothing: return once it would listen
+    args = argparse.Namespace(brick="emu://?link=bluetooth", host="127.0.0.1", port=0,
+                              ready_file=str(tmp_path / "ready.json"), open=True)
+    assert studio_cli.run(args) == 0
+    url = json.loads((tmp_path / "ready.json").read_text())["url"]
+    assert opened == [url] and url.startswith("http://127.0.0.1:")
+    assert "Bluetooth is slow" in capsys.readouterr().err
+
+
+def test_each_link_gets_its_polling_plan():
+    from hil.studio.poller import PLANS, plan_for
+    from hil.transports import open_transport
+
+    for url, plan in (("emu://", "emu"), ("emu://?link=usb", "usb"), ("emu://?link=bluetooth", "bluetooth")):
+        with open_transport(url) as t:
+            assert plan_for(t) == PLANS[plan], url
+    assert PLANS["bluetooth"].period_s >= 5 * PLANS["usb"].period_s  # a slow link is polled less often
