@@ -294,3 +294,16 @@ def test_a_tab_opened_later_gets_the_window_not_the_whole_buffer(rig):
     assert streamed == []  # not the 601 rows the poller holds, to be trimmed by the browser
     kept = late.scope_source.data["t_s"]
     assert 10.0 <= kept[-1] - kept[0] <= 10.0 * 1.3 and late.x_range.start <= kept[-1] <= late.x_range.end
+
+
+def test_each_scope_zooms_and_pans_in_time_and_the_window_is_chosen(rig):
+    from bokeh.models import BoxZoomTool, PanTool, ResetTool, WheelZoomTool
+
+    poller, view = make_view(rig)
+    for chart in view.charts:
+        kinds = {type(t) for t in chart.toolbar.tools}
+        assert {PanTool, WheelZoomTool, BoxZoomTool, ResetTool} <= kinds
+        assert isinstance(chart.toolbar.active_scroll, WheelZoomTool)  # the wheel zooms without a click first
+        assert chart.x_range is view.x_range  # both scopes zoom and pan together in time
+    view.on_window(30.0)
+    assert view.x_range.end - view.x_range.start == pytest.approx(30.0)
