@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -109,6 +110,15 @@ class _Rig:
             loop.wait()
         drive_unregulated(self.brick, self.port, 0)
         return {"t_s": t, "position_deg": y, "pwm_percent": u, "overruns": np.array([loop.overruns])}
+
+
+def deadzone_row(setpoint_deg: float, rec: Mapping[str, Any]) -> dict[str, float]:
+    """One P-only dead-zone run: where it stopped, its steady-state error and the PWM it started and ended with."""
+    final = float(rec["position_deg"][-1])
+    return {"setpoint_deg": setpoint_deg, "final_deg": final, "steady_state_error_deg": setpoint_deg - final,
+            "error_percent": 100.0 * (setpoint_deg - final) / setpoint_deg,
+            "initial_pwm_percent": float(rec["pwm_percent"][0]), "final_pwm_percent": float(rec["pwm_percent"][-1]),
+            "moved": bool(np.max(np.abs(rec["position_deg"])) >= 1.0)}
 
 
 def sweep_summary(sweep) -> dict[str, Any]:
@@ -201,12 +211,7 @@ def run(brick_url: str = "emu://", out_dir: Path | str = "out/pid-position", **o
         for sp in o["deadzone_setpoints_deg"]:
             rec = rig.run(lambda r, y: kp_dz * (r - y), float(sp), float(o["deadzone_s"]))
             deadzone_runs[f"P-only Kp={kp_dz:g}, setpoint {sp:g}°"] = rec
-            final = float(rec["position_deg"][-1])
-            deadzone.append({"setpoint_deg": float(sp), "final_deg": final, "steady_state_error_deg": float(sp) - final,
-                             "error_percent": 100.0 * (float(sp) - final) / float(sp),
-                             "initial_pwm_percent": float(rec["pwm_percent"][0]),
-                             "final_pwm_percent": float(rec["pwm_percent"][-1]),
-                             "moved": bool(np.max(np.abs(rec["position_deg"])) >= 1.0)})
+            deadzone.append(deadzone_row(float(sp), rec))
         plant = plant_info(brick, port) if emulated else None
 
     # -- files --------------------------------------------------------------------------------------------------
@@ -361,12 +366,7 @@ def run_on_brick(brick_url: str, out: Path, o: dict[str, Any]) -> dict[str, Any]
         for sp in o["deadzone_setpoints_deg"]:
             rec = run_step_on_brick(brick, o, kp_dz, 0.0, 0.0, float(sp), float(o["deadzone_s"]))
             deadzone_runs[f"P-only Kp={kp_dz:g}, setpoint {sp:g}°"] = rec
-            final = float(rec["position_deg"][-1])
-            deadzone.append({"setpoint_deg": float(sp), "final_deg": final, "steady_state_error_deg": float(sp) - final,
-                             "error_percent": 100.0 * (float(sp) - final) / float(sp),
-                             "initial_pwm_percent": float(rec["pwm_percent"][0]),
-                             "final_pwm_percent": float(rec["pwm_percent"][-1]),
-                             "moved": bool(np.max(np.abs(rec["position_deg"])) >= 1.0)})
+            deadzone.append(deadzone_row(float(sp), rec))
             last_run = rec["run"]
         drive_unregulated(brick, port, 0)
         plant = plant_info(brick, port) if emulated else None
